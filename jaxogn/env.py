@@ -1,0 +1,280 @@
+"""The Crazyflie object-goal navigation environment as pure functions (gymnax style).
+
+    obs, state = reset(key, params)
+    obs, state, reward, terminated, truncated, info = step(key, state, action, params)
+
+One agent step holds the action for ``k`` control periods of 32 ms (16 physics steps
+of 2 ms each), ``k`` drawn uniformly from ``[k_min, k_max]`` per step (the paper's
+random reaction time). Under ``vmap`` a variable ``k`` costs the maximum anyway, so
+the step always runs ``k_max`` periods and masks the ones past ``k`` to no-ops; on
+accelerators the 16 physics steps of a period are unrolled so that XLA fuses them.
+
+Each physics step runs the firmware PID (``pid``), the motor lag (``vehicle``) and the
+rigid body of the selected backend: ``analytic`` (``dynamics``, pure JAX, default)
+or ``mjx`` (MuJoCo XLA, ``mjx_backend``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxogn.dynamics import RigidBody, analytic_step, hovering_body, quat_to_euler
+from jaxogn.pid import PIDParams, PIDState, pid_reset, pid_step
+from jaxogn.reward import reward_terms
+from jaxogn.sensors import OBS_DIMS, observe, safe_norm
+from jaxogn.task import (
+    NUM_DISCRETE_ACTIONS,
+    TaskParams,
+    action_to_command,
+    constrain_command,
+)
+from jaxogn.validation import require_choice, require_positive
+from jaxogn.vehicle import VehicleParams, motor_lag, pwm_to_thrust
+
+BACKENDS = ("analytic", "mjx")
+OBSERVATIONS = tuple(OBS_DIMS)
+ACTION_TYPES = ("continuous", "discrete")
+
+#: Termination causes reported in ``info["cause"]``.
+CAUSES = ("running", "success", "flipped", "outside", "risk", "stalled", "time_limit")
+CAUSE = {name: i for i, name in enumerate(CAUSES)}
+
+
+@struct.dataclass
+class EnvParams:
+    """Everything that defines the env. Numeric leaves can be changed and vmapped;
+    the fields marked static select structure (shapes, branches).
+
+    Attributes:
+        vehicle, pid, task: sub-parameters.
+        dt: physics step, s.
+        substeps: physics steps per control period (static; 16 x 2 ms = 32 ms).
+        k_min, k_max: control periods an action is held, drawn uniformly (static).
+        backend: 'analytic' or 'mjx' (static).
+        observation: 'ts' (sensors, default), 'tc' (target coordinates) or 'base'.
+        action_type: 'continuous' ([-1, 1]^4) or 'discrete' (9 actions) (static).
+        unroll: unroll the physics steps of a control period (static). ``None``
+            (default) unrolls on accelerators, where XLA then fuses them into few
+            kernels, and loops on the CPU, where the loop compiles ~5x faster and
+            runs ~2.5x faster (measured on a 2-core CPU, 1 024 envs).
+    """
+
+    vehicle: VehicleParams = VehicleParams()
+    pid: PIDParams = PIDParams()
+    task: TaskParams = struct.field(default_factory=TaskParams)
+    dt: float = 0.002
+    substeps: int = struct.field(pytree_node=False, default=16)
+    k_min: int = struct.field(pytree_node=False, default=5)
+    k_max: int = struct.field(pytree_node=False, default=7)
+    backend: str = struct.field(pytree_node=False, default="analytic")
+    observation: str = struct.field(pytree_node=False, default="ts")
+    action_type: str = struct.field(pytree_node=False, default="continuous")
+    unroll: bool | None = struct.field(pytree_node=False, default=None)
+
+    def __post_init__(self):
+        require_positive("EnvParams.dt", self.dt)
+        for name in ("substeps", "k_min", "k_max"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"EnvParams.{name} must be an int >= 1, got {value!r}")
+        if self.k_max < self.k_min:
+            raise ValueError(f"EnvParams.k_max ({self.k_max}) must be >= k_min ({self.k_min})")
+        require_choice("backend", self.backend, BACKENDS)
+        require_choice("observation", self.observation, OBSERVATIONS)
+        require_choice("action_type", self.action_type, ACTION_TYPES)
+
+    @property
+    def discrete(self) -> bool:
+        return self.action_type == "discrete"
+
+    @property
+    def obs_dim(self) -> int:
+        return OBS_DIMS[self.observation]
+
+    @property
+    def action_dim(self) -> int:
+        """Continuous action size, or the number of discrete actions."""
+        return NUM_DISCRETE_ACTIONS if self.discrete else 4
+
+    @property
+    def control_period(self):
+        """Seconds per control period (32 ms by default)."""
+        return self.substeps * self.dt
+
+
+@struct.dataclass
+class SimState:
+    """Physical state: rigid body, lagged motor thrusts (4,) N, controller memory."""
+
+    body: RigidBody
+    motor: jnp.ndarray
+    pid: PIDState
+
+
+@struct.dataclass
+class EnvState:
+    """Full env state of one episode.
+
+    Attributes:
+        sim: physical state.  target: target position (3,) m.  target_index: int32.
+        time: simulated time, s.  steps: agent steps taken.
+        outside_count, risk_count: consecutive agent steps outside / in the risk zone.
+        still_time: accumulated no-movement time outside the goal zone, s.
+    """
+
+    sim: SimState
+    target: jnp.ndarray
+    target_index: jnp.ndarray
+    time: jnp.ndarray
+    steps: jnp.ndarray
+    outside_count: jnp.ndarray
+    risk_count: jnp.ndarray
+    still_time: jnp.ndarray
+
+
+def _rigid_body_step(params: EnvParams):
+    if params.backend == "mjx":
+        from jaxogn.mjx_backend import mjx_step
+
+        return mjx_step
+    return analytic_step
+
+
+def physics_step(params: EnvParams, sim: SimState, command) -> SimState:
+    """One 2 ms physics step: PID tick, motor lag, rigid-body integration."""
+    pid, pwm = pid_step(params.pid, sim.pid, command, sim.body, params.dt)
+    motor = motor_lag(params.vehicle, sim.motor, pwm_to_thrust(params.vehicle, pwm), params.dt)
+    body = _rigid_body_step(params)(params.vehicle, sim.body, motor, params.dt)
+    return SimState(body=body, motor=motor, pid=pid)
+
+
+def control_period(params: EnvParams, sim: SimState, command) -> SimState:
+    """One 32 ms control period: the area constraint, then ``substeps`` unrolled
+    physics steps with the (constrained) command held (unrolled or looped, see
+    ``EnvParams.unroll``)."""
+    yaw = quat_to_euler(sim.body.quat)[2]
+    command = constrain_command(params.task, command, sim.body.pos, yaw)
+    unroll = jax.default_backend() != "cpu" if params.unroll is None else params.unroll
+    if unroll:
+        for _ in range(params.substeps):
+            sim = physics_step(params, sim, command)
+        return sim
+    return jax.lax.fori_loop(0, params.substeps, lambda _, s: physics_step(params, s, command), sim)
+
+
+def hold_action(params: EnvParams, sim: SimState, command, k) -> SimState:
+    """Hold ``command`` for ``k`` control periods (``k_max`` run, the rest masked)."""
+    if params.k_min == params.k_max:
+        return jax.lax.fori_loop(
+            0, params.k_max, lambda _, s: control_period(params, s, command), sim
+        )
+
+    def period(s, j):
+        new = control_period(params, s, command)
+        return jax.tree.map(lambda n, o: jnp.where(j < k, n, o), new, s), None
+
+    sim, _ = jax.lax.scan(period, sim, jnp.arange(params.k_max))
+    return sim
+
+
+def initial_sim(params: EnvParams) -> SimState:
+    """The vehicle hovering at the start pose with a fresh controller."""
+    body = hovering_body(jnp.asarray(params.task.start_pos), params.task.start_yaw)
+    hover = params.vehicle.mass * params.vehicle.gravity / 4.0
+    return SimState(body=body, motor=jnp.full(4, hover, jnp.float32),
+                    pid=pid_reset(params.pid, body))
+
+
+def reset_to_target(params: EnvParams, target_index) -> tuple[jnp.ndarray, EnvState]:
+    """Start an episode with target ``params.task.targets[target_index]``."""
+    target_index = jnp.asarray(target_index, jnp.int32)
+    target = jnp.asarray(params.task.targets, jnp.float32)[target_index]
+    sim = initial_sim(params)
+    zero_i, zero_f = jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32)
+    state = EnvState(sim=sim, target=target, target_index=target_index, time=zero_f,
+                     steps=zero_i, outside_count=zero_i, risk_count=zero_i, still_time=zero_f)
+    return observe(params.task, sim.body, target, params.observation), state
+
+
+def reset(key, params: EnvParams) -> tuple[jnp.ndarray, EnvState]:
+    """Start an episode with a target drawn uniformly from ``params.task.targets``."""
+    n = jnp.asarray(params.task.targets).shape[0]
+    return reset_to_target(params, jax.random.randint(key, (), 0, n))
+
+
+def draw_periods(key, params: EnvParams):
+    """Random reaction time: control periods to hold the next action, int32."""
+    return jax.random.randint(key, (), params.k_min, params.k_max + 1)
+
+
+def step(key, state: EnvState, action, params: EnvParams):
+    """One agent step.
+
+    Args:
+        key: PRNG key (draws the reaction time).
+        state: current episode state.
+        action: (4,) float in [-1, 1] (continuous) or an int in [0, 9) (discrete).
+        params: env params.
+
+    Returns:
+        (obs, state, reward, terminated, truncated, info). ``info`` holds every reward
+        term, the zone flags, ``cause`` (index into ``CAUSES``), ``periods`` (k),
+        ``dt_step`` (s), ``position`` (3,), ``yaw`` and ``distance``.
+    """
+    task = params.task
+    k = draw_periods(key, params)
+    dt_step = k.astype(jnp.float32) * params.control_period
+    command = action_to_command(task, action, params.discrete)
+    prev_pos = state.sim.body.pos
+    sim = hold_action(params, state.sim, command, k)
+    roll, pitch, yaw = quat_to_euler(sim.body.quat)
+    terms = reward_terms(task, prev_pos, sim.body.pos, yaw, state.target, dt_step)
+
+    outside_count = jnp.where(terms["outside"], state.outside_count + 1, 0)
+    risk_count = jnp.where(terms["in_risk"], state.risk_count + 1, 0)
+    still = (safe_norm(sim.body.pos - prev_pos) < task.still_distance) & ~terms["in_goal"]
+    still_time = state.still_time + jnp.where(still, dt_step, 0.0)
+    time = state.time + dt_step
+
+    failures = jnp.stack([
+        (jnp.abs(roll) > task.flip_limit) | (jnp.abs(pitch) > task.flip_limit),
+        outside_count >= task.max_outside_steps,
+        risk_count >= task.max_risk_steps,
+        still_time >= task.still_time,
+    ])
+    failed = jnp.any(failures)
+    success = terms["goal_pose"] & ~failed
+    time_up = time >= task.episode_time
+    truncates_on_success = jnp.asarray(task.success_truncates, bool)
+    terminated = failed | (success & ~truncates_on_success)
+    truncated = ~terminated & (time_up | success)
+    cause = jnp.where(
+        failed,
+        CAUSE["flipped"] + jnp.argmax(failures),
+        jnp.where(success, CAUSE["success"], jnp.where(time_up, CAUSE["time_limit"],
+                                                        CAUSE["running"])),
+    )
+    r_fail = -task.penalty * failed.astype(jnp.float32)
+    r_success = task.success_reward * success.astype(jnp.float32)
+    reward = terms["r_vel"] + task.pose_weight * terms["r_pose"] + terms["r_penalty"] + r_fail \
+        + r_success
+
+    new_state = EnvState(sim=sim, target=state.target, target_index=state.target_index,
+                         time=time, steps=state.steps + 1, outside_count=outside_count,
+                         risk_count=risk_count, still_time=still_time)
+    obs = observe(task, sim.body, state.target, params.observation)
+    info = dict(terms, r_fail=r_fail, r_success=r_success, success=success, cause=cause,
+                periods=k, dt_step=dt_step, position=sim.body.pos, yaw=yaw)
+    return obs, new_state, reward, terminated, truncated, info
+
+
+def make(**overrides: Any) -> EnvParams:
+    """``EnvParams`` with keyword overrides (``task``/``vehicle``/``pid`` accept dicts)."""
+    for name, cls in (("task", TaskParams), ("vehicle", VehicleParams), ("pid", PIDParams)):
+        if isinstance(overrides.get(name), dict):
+            overrides[name] = cls(**overrides[name])
+    return EnvParams(**overrides)

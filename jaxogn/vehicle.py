@@ -1,0 +1,98 @@
+"""Crazyflie 2.x vehicle parameters and motor model.
+
+Frames: world z up; body x forward, y left, z up (see ``dynamics``). Motors in the
+X configuration, numbered as on the real vehicle:
+
+    M4 (+x, +y) front-left  CCW      M1 (+x, -y) front-right CW
+    M3 (-x, +y) rear-left   CW       M2 (-x, -y) rear-right  CCW
+
+A clockwise propeller (seen from above) pushes the body counter-clockwise, so the
+yaw torque sign of a motor is +1 for CW (M1, M3) and -1 for CCW (M2, M4).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxogn.validation import require_positive
+
+#: Signs (x, y) of each motor position in the body frame, rows M1..M4.
+MOTOR_XY_SIGNS = np.array([[1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]])
+#: Yaw torque sign of each motor (+1 = CW propeller = CCW body torque), M1..M4.
+MOTOR_SPIN = np.array([1.0, -1.0, 1.0, -1.0])
+#: Largest PWM command (uint16).
+PWM_MAX = 65535.0
+
+
+@struct.dataclass
+class VehicleParams:
+    """Physical constants of the vehicle (SI units). All fields are pytree leaves.
+
+    Attributes:
+        mass: kg.
+        inertia: diagonal of the body inertia tensor, kg m^2, shape (3,).
+        arm: centre to motor distance, m (motors at 45 deg, lever ``arm / sqrt(2)``).
+        thrust_max: thrust of one motor at PWM 65535, N.
+        yaw_coeff: k_M / k_F, yaw torque per newton of thrust, m.
+        motor_tau: first-order motor thrust lag time constant, s.
+        drag: linear drag coefficients in the body frame, N/(m/s), shape (3,)
+            (negative: the force opposes the body-frame velocity).
+        gravity: m/s^2 (acts along -z).
+    """
+
+    mass: float = 0.027
+    inertia: tuple[float, float, float] = (1.6572e-5, 1.6656e-5, 2.9262e-5)
+    arm: float = 0.046
+    thrust_max: float = 0.12
+    yaw_coeff: float = 0.005964552
+    motor_tau: float = 0.02
+    drag: tuple[float, float, float] = (-0.0147, -0.0147, -0.0128)
+    gravity: float = 9.81
+
+    def __post_init__(self):
+        require_positive("VehicleParams.mass", self.mass)
+        require_positive("VehicleParams.arm", self.arm)
+        require_positive("VehicleParams.thrust_max", self.thrust_max)
+        require_positive("VehicleParams.motor_tau", self.motor_tau)
+        require_positive("VehicleParams.gravity", self.gravity)
+        for i, v in enumerate(self.inertia):
+            require_positive(f"VehicleParams.inertia[{i}]", v)
+
+
+def motor_positions(params: VehicleParams) -> jnp.ndarray:
+    """Motor positions in the body frame, m, shape (4, 3) (rows M1..M4, z = 0)."""
+    lever = params.arm / jnp.sqrt(2.0)
+    xy = jnp.asarray(MOTOR_XY_SIGNS) * lever
+    return jnp.concatenate([xy, jnp.zeros((4, 1))], axis=1)
+
+
+def pwm_to_thrust(params: VehicleParams, pwm: jnp.ndarray) -> jnp.ndarray:
+    """Thrust of each motor, N, from PWM commands in [0, 65535] (battery-compensated)."""
+    return pwm / PWM_MAX * params.thrust_max
+
+
+def hover_pwm(params: VehicleParams) -> jnp.ndarray:
+    """PWM per motor that balances gravity (about 36 160 for the defaults)."""
+    return params.mass * params.gravity / 4.0 / params.thrust_max * PWM_MAX
+
+
+def motor_lag(params: VehicleParams, thrust: jnp.ndarray, command: jnp.ndarray, dt) -> jnp.ndarray:
+    """One exact step of the first-order motor lag, N, shape like ``thrust``."""
+    alpha = 1.0 - jnp.exp(-dt / params.motor_tau)
+    return thrust + alpha * (command - thrust)
+
+
+def body_wrench(params: VehicleParams, thrust: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Total body-frame force (N) and torque (N m) of the four motor thrusts (4,)."""
+    pos = motor_positions(params)
+    force = jnp.stack([0.0 * thrust[0], 0.0 * thrust[0], jnp.sum(thrust)])
+    torque = jnp.stack(
+        [
+            jnp.sum(pos[:, 1] * thrust),
+            -jnp.sum(pos[:, 0] * thrust),
+            params.yaw_coeff * jnp.sum(jnp.asarray(MOTOR_SPIN) * thrust),
+        ]
+    )
+    return force, torque
