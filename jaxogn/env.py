@@ -185,8 +185,9 @@ def initial_sim(params: EnvParams) -> SimState:
     """The vehicle hovering at the start pose with a fresh controller."""
     body = hovering_body(jnp.asarray(params.task.start_pos), params.task.start_yaw)
     hover = params.vehicle.mass * params.vehicle.gravity / 4.0
-    return SimState(body=body, motor=jnp.full(4, hover, jnp.float32),
-                    pid=pid_reset(params.pid, body))
+    return SimState(
+        body=body, motor=jnp.full(4, hover, jnp.float32), pid=pid_reset(params.pid, body)
+    )
 
 
 def reset_to_target(params: EnvParams, target_index) -> tuple[jnp.ndarray, EnvState]:
@@ -195,8 +196,16 @@ def reset_to_target(params: EnvParams, target_index) -> tuple[jnp.ndarray, EnvSt
     target = jnp.asarray(params.task.targets, jnp.float32)[target_index]
     sim = initial_sim(params)
     zero_i, zero_f = jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32)
-    state = EnvState(sim=sim, target=target, target_index=target_index, time=zero_f,
-                     steps=zero_i, outside_count=zero_i, risk_count=zero_i, still_time=zero_f)
+    state = EnvState(
+        sim=sim,
+        target=target,
+        target_index=target_index,
+        time=zero_f,
+        steps=zero_i,
+        outside_count=zero_i,
+        risk_count=zero_i,
+        still_time=zero_f,
+    )
     return observe(params.task, sim.body, target, params.observation), state
 
 
@@ -240,12 +249,14 @@ def step(key, state: EnvState, action, params: EnvParams):
     still_time = state.still_time + jnp.where(still, dt_step, 0.0)
     time = state.time + dt_step
 
-    failures = jnp.stack([
-        (jnp.abs(roll) > task.flip_limit) | (jnp.abs(pitch) > task.flip_limit),
-        outside_count >= task.max_outside_steps,
-        risk_count >= task.max_risk_steps,
-        still_time >= task.still_time,
-    ])
+    failures = jnp.stack(
+        [
+            (jnp.abs(roll) > task.flip_limit) | (jnp.abs(pitch) > task.flip_limit),
+            outside_count >= task.max_outside_steps,
+            risk_count >= task.max_risk_steps,
+            still_time >= task.still_time,
+        ]
+    )
     failed = jnp.any(failures)
     success = terms["goal_pose"] & ~failed
     time_up = time >= task.episode_time
@@ -255,20 +266,42 @@ def step(key, state: EnvState, action, params: EnvParams):
     cause = jnp.where(
         failed,
         CAUSE["flipped"] + jnp.argmax(failures),
-        jnp.where(success, CAUSE["success"], jnp.where(time_up, CAUSE["time_limit"],
-                                                        CAUSE["running"])),
+        jnp.where(
+            success, CAUSE["success"], jnp.where(time_up, CAUSE["time_limit"], CAUSE["running"])
+        ),
     )
     r_fail = -task.penalty * failed.astype(jnp.float32)
     r_success = task.success_reward * success.astype(jnp.float32)
-    reward = terms["r_vel"] + task.pose_weight * terms["r_pose"] + terms["r_penalty"] + r_fail \
+    reward = (
+        terms["r_vel"]
+        + task.pose_weight * terms["r_pose"]
+        + terms["r_penalty"]
+        + r_fail
         + r_success
+    )
 
-    new_state = EnvState(sim=sim, target=state.target, target_index=state.target_index,
-                         time=time, steps=state.steps + 1, outside_count=outside_count,
-                         risk_count=risk_count, still_time=still_time)
+    new_state = EnvState(
+        sim=sim,
+        target=state.target,
+        target_index=state.target_index,
+        time=time,
+        steps=state.steps + 1,
+        outside_count=outside_count,
+        risk_count=risk_count,
+        still_time=still_time,
+    )
     obs = observe(task, sim.body, state.target, params.observation)
-    info = dict(terms, r_fail=r_fail, r_success=r_success, success=success, cause=cause,
-                periods=k, dt_step=dt_step, position=sim.body.pos, yaw=yaw)
+    info = dict(
+        terms,
+        r_fail=r_fail,
+        r_success=r_success,
+        success=success,
+        cause=cause,
+        periods=k,
+        dt_step=dt_step,
+        position=sim.body.pos,
+        yaw=yaw,
+    )
     return obs, new_state, reward, terminated, truncated, info
 
 

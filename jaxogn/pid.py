@@ -170,7 +170,9 @@ def pid_reset(params: PIDParams, body: RigidBody) -> PIDState:
 def _outer(params: PIDParams, state: PIDState, command, m, dt_outer):
     """The 100 Hz position/velocity loops: (att_sp (2,), thrust, loop states)."""
     vz_sp, pos_z = _loop(params.pos_z, state.pos_z, state.z_sp - m["z"], m["z"], dt_outer)
-    vxy, vel_xy = _loop(params.vel_xy, state.vel_xy, command[:2] - m["vel_xy"], m["vel_xy"], dt_outer)
+    vxy, vel_xy = _loop(
+        params.vel_xy, state.vel_xy, command[:2] - m["vel_xy"], m["vel_xy"], dt_outer
+    )
     att_sp = jnp.clip(jnp.stack([-vxy[1], vxy[0]]), -params.rp_limit, params.rp_limit)
     raw, vel_z = _loop(params.vel_z, state.vel_z, vz_sp - m["vz"], m["vz"], dt_outer)
     thrust = jnp.clip(
@@ -218,9 +220,16 @@ def pid_step(params: PIDParams, state: PIDState, command, body: RigidBody, dt):
     rate_sp_rp, att_rp = _loop(params.att_rp, state.att_rp, att_sp - m["att_rp"], m["att_rp"], dt)
     yaw_err = wrap_deg(yaw_sp - m["yaw"])
     rate_sp_yaw, att_yaw = _loop(
-        params.att_yaw, state.att_yaw, yaw_err, m["yaw"], dt, wrap_deg(m["yaw"] - state.att_yaw.prev)
+        params.att_yaw,
+        state.att_yaw,
+        yaw_err,
+        m["yaw"],
+        dt,
+        wrap_deg(m["yaw"] - state.att_yaw.prev),
     )
-    out_rp, rate_rp = _loop(params.rate_rp, state.rate_rp, rate_sp_rp - m["rate_rp"], m["rate_rp"], dt)
+    out_rp, rate_rp = _loop(
+        params.rate_rp, state.rate_rp, rate_sp_rp - m["rate_rp"], m["rate_rp"], dt
+    )
     out_yaw, rate_yaw = _loop(
         params.rate_yaw, state.rate_yaw, rate_sp_yaw - m["rate_yaw"], m["rate_yaw"], dt
     )

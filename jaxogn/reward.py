@@ -34,8 +34,13 @@ def pose_terms(task: TaskParams, pos, yaw, target) -> dict:
     r_dist = -jnp.abs(1.0 - dist / task.d_goal)
     r_ori = -jnp.abs(wrap_pi(yaw - bearing)) / jnp.pi
     r_elev = -jnp.abs(jnp.arctan2(delta[2], d_xy) / (jnp.pi / 2))
-    return {"distance": dist, "r_dist": r_dist, "r_ori": r_ori, "r_elev": r_elev,
-            "pose_product": (1 + r_dist) * (1 + r_ori) * (1 + r_elev)}
+    return {
+        "distance": dist,
+        "r_dist": r_dist,
+        "r_ori": r_ori,
+        "r_elev": r_elev,
+        "pose_product": (1 + r_dist) * (1 + r_ori) * (1 + r_elev),
+    }
 
 
 def reward_terms(task: TaskParams, prev_pos, pos, yaw, target, dt_step) -> dict:

@@ -24,8 +24,14 @@ from jaxogn.task import TaskParams, scale_to_area
 _S = float(np.sqrt(0.5))
 #: Sensor boresights in the yaw-aligned level frame (x fwd, y left, z up), (6, 3).
 SENSOR_BORESIGHTS = np.array(
-    [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [_S, 0.0, _S], [1.0, 0.0, 0.0],
-     [_S, 0.0, -_S]],
+    [
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [_S, 0.0, _S],
+        [1.0, 0.0, 0.0],
+        [_S, 0.0, -_S],
+    ],
     dtype=np.float32,
 )
 SENSOR_NAMES = ("back", "left", "right", "front_up", "front", "front_down")

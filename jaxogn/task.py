@@ -92,18 +92,29 @@ class TaskParams:
     sensor_lambda: float = 0.5
 
     def __post_init__(self):
-        require("TaskParams.targets", self.targets,
-                lambda a: a.ndim == 2 and a.shape[0] > 0 and a.shape[1] == 3,
-                "a non-empty (N, 3) array")
+        require(
+            "TaskParams.targets",
+            self.targets,
+            lambda a: a.ndim == 2 and a.shape[0] > 0 and a.shape[1] == 3,
+            "a non-empty (N, 3) array",
+        )
         lo, hi = concrete(self.area_low), concrete(self.area_high)
         if lo is not None and hi is not None and not np.all(hi > lo):
-            raise ValueError(f"TaskParams.area_high {self.area_high} must exceed area_low "
-                             f"{self.area_low} in every axis")
-        for name in ("target_height", "goal_threshold", "episode_time", "still_time",
-                     "sensor_lambda", "flip_limit", "success_threshold"):
+            raise ValueError(
+                f"TaskParams.area_high {self.area_high} must exceed area_low "
+                f"{self.area_low} in every axis"
+            )
+        for name in (
+            "target_height",
+            "goal_threshold",
+            "episode_time",
+            "still_time",
+            "sensor_lambda",
+            "flip_limit",
+            "success_threshold",
+        ):
             require_positive(f"TaskParams.{name}", getattr(self, name))
-        for name in ("target_radius", "still_distance", "penalty", "success_reward",
-                     "pose_weight"):
+        for name in ("target_radius", "still_distance", "penalty", "success_reward", "pose_weight"):
             require_nonnegative(f"TaskParams.{name}", getattr(self, name))
         for name in ("max_outside_steps", "max_risk_steps"):
             require(f"TaskParams.{name}", getattr(self, name), lambda a: a >= 1, ">= 1")
@@ -168,7 +179,9 @@ def constrain_command(task: TaskParams, command, pos, yaw) -> jnp.ndarray:
     outside is zeroed, and the result is rotated back. Same for vz.
     """
     c, s = jnp.cos(yaw), jnp.sin(yaw)
-    world = jnp.stack([c * command[0] - s * command[1], s * command[0] + c * command[1], command[2]])
+    world = jnp.stack(
+        [c * command[0] - s * command[1], s * command[0] + c * command[1], command[2]]
+    )
     lo, hi = jnp.asarray(task.area_low), jnp.asarray(task.area_high)
     outward = ((pos > hi) & (world > 0)) | ((pos < lo) & (world < 0))
     world = jnp.where(outward & jnp.asarray(task.constrain_actions, bool), 0.0, world)

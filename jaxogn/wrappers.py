@@ -42,8 +42,13 @@ def step(key, state: AutoResetState, action, params: EnvParams):
     ep_return = state.episode_return + reward
     ep_length = state.episode_length + 1
     reset_obs, reset_state = env.reset(reset_key, params)
-    info = dict(info, final_observation=obs, episode_return=ep_return,
-                episode_length=ep_length, episode_success=info["success"])
+    info = dict(
+        info,
+        final_observation=obs,
+        episode_return=ep_return,
+        episode_length=ep_length,
+        episode_success=info["success"],
+    )
     new = AutoResetState(
         env=jax.tree.map(lambda r, s: jnp.where(done, r, s), reset_state, env_state),
         episode_return=jnp.where(done, 0.0, ep_return),
