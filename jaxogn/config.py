@@ -1,0 +1,327 @@
+"""The one config system: frozen dataclasses for agents, representations and runs.
+
+``make_config(algo, repr, preset, **overrides)`` resolves the defaults of the spec
+(SB3's defaults per algorithm, the paper's AmelPred settings, the run presets) and
+validates the result; ``TrainConfig.to_dict`` / ``from_dict`` round-trip through
+``config.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+ALGOS = ("dqn", "td3", "sac")
+REPRS = ("none", "amelpred-det", "amelpred-sto", "spr", "ni")
+PRESETS = ("paper", "fast", "smoke")
+OBSERVATIONS = ("ts", "tc")
+BACKENDS = ("analytic", "mjx")
+#: Representations that need continuous actions (an actor) and cannot go with DQN.
+CONTINUOUS_ONLY_REPRS = ("spr", "ni")
+
+METHOD_NAMES = {"dqn": "DQN", "td3": "TD3", "sac": "SAC"}
+REPR_NAMES = {
+    "none": "",
+    "amelpred-det": "AmelPredDet",
+    "amelpred-sto": "AmelPredSto",
+    "spr": "SPR",
+    "ni": "Ni",
+}
+
+
+class ConfigError(ValueError):
+    """An invalid configuration, with a one-line reason."""
+
+
+@dataclass(frozen=True)
+class ReprConfig:
+    """State representation learning settings.
+
+    Attributes:
+        kind: 'none', 'amelpred-det', 'amelpred-sto', 'spr' or 'ni'.
+        latent_dim: size of z.  hidden_dim: encoder/transition/projection width.
+        model_hidden_dim: width of TD3-Ni's latent model.
+        lr: Adam learning rate of encoder, transition and projection.
+        tau: target-encoder Polyak rate, SB3 convention
+            ``target <- (1 - tau) * target + tau * online``.
+        coef: weight of the representation loss in the joint loss.
+        temperature: InfoNCE temperature (AmelPredDet).
+        min_std: added to ``softplus`` for the stochastic heads.
+    """
+
+    kind: str = "none"
+    latent_dim: int = 32
+    hidden_dim: int = 512
+    model_hidden_dim: int = 1024
+    lr: float = 1e-3
+    tau: float = 0.999
+    coef: float = 1.0
+    temperature: float = 0.1
+    min_std: float = 1e-5
+
+    @staticmethod
+    def defaults(kind: str) -> ReprConfig:
+        """The spec's defaults for ``kind`` (TD3-Ni differs from the AmelPred family)."""
+        if kind == "ni":
+            return ReprConfig(
+                kind=kind, latent_dim=50, hidden_dim=512, lr=1e-4, tau=0.005, coef=10.0
+            )
+        return ReprConfig(kind=kind)
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Off-policy agent settings (SB3 defaults per algorithm, see ``defaults``).
+
+    Attributes:
+        algo: 'dqn', 'td3' or 'sac'.
+        hidden: actor and critic (Q-network) hidden widths.
+        lr: Adam learning rate of actor and critic.
+        batch_size, gamma: as usual.
+        tau: actor/critic target Polyak rate (SB3 convention); 1.0 = hard copy.
+        train_freq: env iterations between updates.  gradient_steps: updates each time.
+        target_update_interval: iterations between target updates (DQN: 10 000).
+        policy_delay: TD3 actor/target update period, in updates.
+        exploration_noise, target_noise, target_noise_clip: TD3 Gaussian noises.
+        max_grad_norm: global-norm gradient clip of the critic (DQN: 10), or None.
+        eps_start, eps_end, eps_fraction: DQN epsilon-greedy schedule (fraction of
+            the total steps).
+        log_std_min, log_std_max, init_alpha, target_entropy: SAC (target entropy
+            None = -dim(A)).
+    """
+
+    algo: str = "td3"
+    hidden: tuple[int, ...] = (400, 300)
+    lr: float = 1e-3
+    batch_size: int = 256
+    gamma: float = 0.99
+    tau: float = 0.005
+    train_freq: int = 1
+    gradient_steps: int = 1
+    target_update_interval: int = 1
+    policy_delay: int = 2
+    exploration_noise: float = 0.1
+    target_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    max_grad_norm: float | None = None
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_fraction: float = 0.1
+    log_std_min: float = -20.0
+    log_std_max: float = 2.0
+    init_alpha: float = 1.0
+    target_entropy: float | None = None
+
+    @staticmethod
+    def defaults(algo: str, with_repr: bool = False) -> AgentConfig:
+        """The spec's table: SB3 defaults, and TD3's [256, 256] reduction on z."""
+        if algo == "dqn":
+            return AgentConfig(
+                algo=algo,
+                hidden=(64, 64),
+                lr=1e-4,
+                batch_size=32,
+                tau=1.0,
+                train_freq=4,
+                target_update_interval=10_000,
+                max_grad_norm=10.0,
+            )
+        if algo == "sac":
+            return AgentConfig(algo=algo, hidden=(256, 256), lr=3e-4)
+        if algo == "td3":
+            return AgentConfig(algo=algo, hidden=(256, 256) if with_repr else (400, 300))
+        raise ConfigError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One run: an agent, a representation, the env variant and the protocol.
+
+    Attributes:
+        agent, repr: sub-configs.
+        observation: 'ts' (target sensors) or 'tc' (target coordinates).
+        backend: physics backend, 'analytic' or 'mjx'.
+        targets: training/evaluation targets (m), or None for the 24 of the task.
+        num_seeds: seeds trained in parallel (a vmap axis).  seed: base seed.
+        total_steps: env transitions per seed.  chunk_steps: transitions per chunk.
+        num_envs: parallel envs per seed.  learning_starts: random-action transitions.
+        buffer_capacity: replay transitions per seed.
+        eval_chunks: chunks (1-based) after which to evaluate.
+        eval_trials: evaluation episodes per target and seed.
+        preset: the preset this config came from (for the record).
+    """
+
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    repr: ReprConfig = field(default_factory=ReprConfig)
+    observation: str = "ts"
+    backend: str = "analytic"
+    targets: tuple[tuple[float, float, float], ...] | None = None
+    num_seeds: int = 5
+    seed: int = 0
+    total_steps: int = 450_000
+    chunk_steps: int = 9_000
+    num_envs: int = 1
+    learning_starts: int = 2_048
+    buffer_capacity: int = 65_536
+    eval_chunks: tuple[int, ...] = (5, 10, 20, 35, 50)
+    eval_trials: int = 10
+    preset: str = "paper"
+
+    @property
+    def num_chunks(self) -> int:
+        return self.total_steps // self.chunk_steps
+
+    @property
+    def iterations_per_chunk(self) -> int:
+        """Vectorised env steps (each of ``num_envs`` transitions) per chunk."""
+        return self.chunk_steps // self.num_envs
+
+    @property
+    def method(self) -> str:
+        """Display name, e.g. 'TD3-AmelPredSto' or 'SAC/TC'."""
+        name = METHOD_NAMES[self.agent.algo]
+        if self.repr.kind != "none":
+            name += "-" + REPR_NAMES[self.repr.kind]
+        if self.observation == "tc":
+            name += "/TC"
+        return name
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict) -> TrainConfig:
+        """Inverse of ``to_dict`` (lists back to tuples)."""
+        d = dict(d)
+        agent = d.pop("agent")
+        agent = AgentConfig(**{**agent, "hidden": tuple(agent["hidden"])})
+        rep = ReprConfig(**d.pop("repr"))
+        if d.get("targets") is not None:
+            d["targets"] = tuple(tuple(t) for t in d["targets"])
+        d["eval_chunks"] = tuple(d["eval_chunks"])
+        return TrainConfig(agent=agent, repr=rep, **d)
+
+
+def _preset_fields(preset: str, algo: str) -> tuple[dict, dict, dict]:
+    """(run, agent, representation) overrides of a preset."""
+    if preset == "paper":
+        return {}, {}, {}
+    if preset == "fast":
+        agent = (
+            {"gradient_steps": 2, "batch_size": 512}
+            if algo != "dqn"
+            else {"train_freq": 1, "batch_size": 64}
+        )
+        return {"num_envs": 8}, agent, {}
+    if preset == "smoke":
+        run = dict(
+            num_seeds=2,
+            total_steps=2_000,
+            chunk_steps=500,
+            learning_starts=200,
+            buffer_capacity=2_048,
+            eval_chunks=(2, 4),
+            eval_trials=1,
+        )
+        agent = dict(hidden=(32, 32), batch_size=32)
+        if algo == "dqn":
+            agent.update(target_update_interval=200)
+        return run, agent, dict(hidden_dim=64, latent_dim=16, model_hidden_dim=64)
+    raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+
+
+def make_config(
+    algo: str = "td3",
+    repr: str = "amelpred-sto",
+    preset: str = "paper",
+    agent: dict | None = None,
+    representation: dict | None = None,
+    **run,
+) -> TrainConfig:
+    """Resolve defaults: the algorithm's, the representation's, the preset's, then the
+    explicit overrides (``agent`` and ``representation`` dicts, run fields as keywords).
+    Raises ``ConfigError`` with a one-line reason when the result is invalid."""
+    _choice("algorithm", algo, ALGOS)
+    _choice("representation", repr, REPRS)
+    p_run, p_agent, p_repr = _preset_fields(preset, algo)
+    base_agent = AgentConfig.defaults(algo, with_repr=repr != "none")
+    base_repr = ReprConfig.defaults(repr)
+    try:
+        agent_cfg = dataclasses.replace(base_agent, **{**p_agent, **(agent or {})})
+        repr_cfg = dataclasses.replace(base_repr, **{**p_repr, **(representation or {})})
+        cfg = TrainConfig(agent=agent_cfg, repr=repr_cfg, preset=preset, **{**p_run, **run})
+    except TypeError as e:
+        raise ConfigError(f"unknown config field: {e}") from None
+    validate(cfg)
+    return cfg
+
+
+def _choice(what: str, value, choices) -> None:
+    if value not in choices:
+        raise ConfigError(f"unknown {what} {value!r}; choose one of {', '.join(choices)}")
+
+
+def validate(cfg: TrainConfig) -> TrainConfig:
+    """Check a config before any compilation; raise ``ConfigError`` (one line)."""
+    a, r = cfg.agent, cfg.repr
+    _choice("algorithm", a.algo, ALGOS)
+    _choice("representation", r.kind, REPRS)
+    _choice("observation", cfg.observation, OBSERVATIONS)
+    _choice("backend", cfg.backend, BACKENDS)
+    if a.algo == "dqn" and r.kind in CONTINUOUS_ONLY_REPRS:
+        raise ConfigError(
+            f"representation {r.kind!r} needs continuous actions; "
+            "it cannot be combined with DQN (use td3 or sac)"
+        )
+    positive = {
+        "num_seeds": cfg.num_seeds,
+        "total_steps": cfg.total_steps,
+        "chunk_steps": cfg.chunk_steps,
+        "num_envs": cfg.num_envs,
+        "buffer_capacity": cfg.buffer_capacity,
+        "eval_trials": cfg.eval_trials,
+        "batch_size": a.batch_size,
+        "train_freq": a.train_freq,
+        "gradient_steps": a.gradient_steps,
+        "target_update_interval": a.target_update_interval,
+        "policy_delay": a.policy_delay,
+        "lr": a.lr,
+        "latent_dim": r.latent_dim,
+        "hidden_dim": r.hidden_dim,
+        "model_hidden_dim": r.model_hidden_dim,
+        "repr lr": r.lr,
+        "temperature": r.temperature,
+    }
+    for name, value in positive.items():
+        if not value > 0:
+            raise ConfigError(f"{name} must be > 0, got {value}")
+    if not a.hidden or min(a.hidden) <= 0:
+        raise ConfigError(f"hidden sizes must be positive, got {a.hidden}")
+    for name, value in {"gamma": a.gamma, "tau": a.tau, "repr tau": r.tau}.items():
+        if not 0 < value <= 1:
+            raise ConfigError(f"{name} must be in (0, 1], got {value}")
+    if cfg.learning_starts < 0:
+        raise ConfigError(f"learning_starts must be >= 0, got {cfg.learning_starts}")
+    if cfg.learning_starts > cfg.total_steps:
+        raise ConfigError(
+            f"learning_starts ({cfg.learning_starts}) > total steps "
+            f"({cfg.total_steps}): the agent would never learn"
+        )
+    if a.batch_size > cfg.buffer_capacity:
+        raise ConfigError(f"batch size ({a.batch_size}) > buffer capacity ({cfg.buffer_capacity})")
+    if cfg.chunk_steps % cfg.num_envs:
+        raise ConfigError(
+            f"chunk_steps ({cfg.chunk_steps}) must be a multiple of num_envs ({cfg.num_envs})"
+        )
+    if cfg.total_steps % cfg.chunk_steps:
+        raise ConfigError(
+            f"total steps ({cfg.total_steps}) must be a multiple of chunk_steps ({cfg.chunk_steps})"
+        )
+    bad = [c for c in cfg.eval_chunks if not 1 <= c <= cfg.num_chunks]
+    if bad or list(cfg.eval_chunks) != sorted(set(cfg.eval_chunks)):
+        raise ConfigError(
+            f"eval_chunks {cfg.eval_chunks} must be increasing and within 1..{cfg.num_chunks}"
+        )
+    if cfg.targets is not None and (len(cfg.targets) == 0 or any(len(t) != 3 for t in cfg.targets)):
+        raise ConfigError("targets must be a non-empty list of (x, y, z) points")
+    return cfg
