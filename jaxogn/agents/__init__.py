@@ -1,0 +1,33 @@
+"""DQN, TD3 and SAC behind one interface (``Agent``), composed with a representation."""
+
+from __future__ import annotations
+
+from jaxogn.agents.base import Agent, AgentState
+from jaxogn.agents.dqn import DQN
+from jaxogn.agents.sac import SAC
+from jaxogn.agents.td3 import TD3
+from jaxogn.amelpred import make_representation
+from jaxogn.config import AgentConfig, ReprConfig
+
+__all__ = ["Agent", "AgentState", "make_agent"]
+
+
+def make_agent(
+    agent: AgentConfig, representation: ReprConfig, obs_dim: int, action_dim: int, num_envs: int = 1
+) -> Agent:
+    """Compose the algorithm of ``agent.algo`` with the representation.
+
+    Args:
+        agent, representation: configs.  obs_dim: observation size.
+        action_dim: continuous action size (TD3/SAC) or number of actions (DQN).
+        num_envs: envs per seed (DQN's target period counts env steps).
+    """
+    discrete = agent.algo == "dqn"
+    rep = make_representation(representation, obs_dim, action_dim, discrete)
+    if agent.algo == "dqn":
+        algo = DQN(agent, action_dim, max(agent.target_update_interval // num_envs, 1))
+    elif agent.algo == "td3":
+        algo = TD3(agent, action_dim)
+    else:
+        algo = SAC(agent, action_dim)
+    return Agent(algo=algo, repr=rep, repr_config=representation)

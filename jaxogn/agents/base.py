@@ -1,0 +1,188 @@
+"""The one agent interface: an algorithm (DQN, TD3, SAC) composed with a representation.
+
+    agent = make_agent(agent_config, repr_config, obs_dim, action_dim, discrete)
+    state = agent.init(key)
+    action = agent.act(state, obs, key, progress, explore)
+    state, metrics = agent.update(state, batch, key, update_index)
+    state = agent.on_iteration(state, iteration)
+
+One update (the paper's joint optimisation):
+1. TD target from the target networks on the target encoder's ``z'`` (no gradient).
+2. One backward pass of ``critic_loss(z) + coef * repr_loss`` updates critic, encoder,
+   transition and projection (``z``: online encoder, with gradient); the target
+   encoder then moves by Polyak averaging.
+3. When the algorithm's schedule says so (TD3: every ``policy_delay`` updates; SAC:
+   every update), the actor (and SAC's temperature) update on the representation's
+   detached actor features, then the actor/critic targets move by Polyak averaging.
+
+Every counter that gates work (``update_index``, ``iteration``) is unbatched, so under
+``vmap`` over seeds each ``lax.cond`` stays a real branch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from jaxogn.amelpred import Representation
+from jaxogn.config import AgentConfig, ReprConfig
+
+
+@struct.dataclass
+class AgentState:
+    """Parameters, targets and optimiser states of one seed.
+
+    ``params`` has ``critic`` (DQN: the Q-network), ``repr`` (online representation),
+    and per algorithm ``actor`` and ``log_alpha``; ``target`` has ``critic``, ``repr``
+    and TD3's ``actor``; ``opt_state`` one entry per optimised group.
+    """
+
+    params: dict
+    target: dict
+    opt_state: dict
+
+
+class Algorithm(Protocol):
+    """What an algorithm module supplies (see ``dqn``, ``td3``, ``sac``)."""
+
+    config: AgentConfig
+    soft_targets: tuple[str, ...]
+
+    def init(self, key, z_dim: int) -> tuple[dict, dict]: ...
+    def act(self, params: dict, z, key, progress, explore: bool): ...
+    def td_target(self, params: dict, target: dict, z_next, batch: dict, key): ...
+    def critic_loss(self, critic, z, action, target) -> tuple[Any, dict]: ...
+    def actor_due(self, update_index): ...
+    def actor_loss(self, actor, params: dict, z, key) -> tuple[Any, dict]: ...
+    def on_iteration(self, params: dict, target: dict, iteration) -> dict: ...
+
+
+def polyak(online, target, tau):
+    """SB3 convention: ``target <- (1 - tau) * target + tau * online``."""
+    return jax.tree.map(lambda o, t: (1.0 - tau) * t + tau * o, online, target)
+
+
+def adam(lr: float, max_grad_norm: float | None = None) -> optax.GradientTransformation:
+    """Adam, optionally after global-norm clipping."""
+    if max_grad_norm is None:
+        return optax.adam(lr)
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
+
+
+def _apply(tx: optax.GradientTransformation, grads, opt_state, params):
+    updates, opt_state = tx.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
+
+
+@dataclass(frozen=True)
+class Agent:
+    """An ``Algorithm`` with a ``Representation``; all methods are pure."""
+
+    algo: Algorithm
+    repr: Representation
+    repr_config: ReprConfig
+
+    @property
+    def config(self) -> AgentConfig:
+        return self.algo.config
+
+    def _optimisers(self) -> dict[str, optax.GradientTransformation]:
+        cfg = self.config
+        txs = {"critic": adam(cfg.lr, cfg.max_grad_norm), "repr": adam(self.repr_config.lr)}
+        if self.algo.soft_targets:
+            txs["actor"] = adam(cfg.lr)
+        if cfg.algo == "sac":
+            txs["log_alpha"] = adam(cfg.lr)
+        return txs
+
+    def init(self, key) -> AgentState:
+        """Fresh parameters, targets (copies) and optimiser states."""
+        k_algo, k_repr = jax.random.split(key)
+        params, target = self.algo.init(k_algo, self.repr.latent_dim)
+        rp = self.repr.init(k_repr)
+        params = {**params, "repr": rp.online}
+        target = {**target, "repr": rp.target}
+        opt_state = {name: tx.init(params[name]) for name, tx in self._optimisers().items()}
+        return AgentState(params=params, target=target, opt_state=opt_state)
+
+    def act(self, state: AgentState, obs, key, progress, explore: bool):
+        """Actions for a batch of observations (N, obs_dim).
+
+        ``progress`` in [0, 1] is the fraction of training done (DQN's epsilon);
+        ``explore=False`` gives the deterministic evaluation policy.
+        """
+        k_enc, k_act = jax.random.split(key)
+        z = self.repr.encode(state.params["repr"], obs, k_enc if explore else None)
+        return self.algo.act(state.params, z, k_act, progress, explore)
+
+    def update(self, state: AgentState, batch: dict, key, update_index):
+        """One gradient step on ``batch`` (obs, action, reward, next_obs, terminated)."""
+        k_target, k_repr, k_actor = jax.random.split(key, 3)
+        params, target, opt_state = state.params, state.target, state.opt_state
+        txs = self._optimisers()
+        z_next = self.repr.target_features(params["repr"], target["repr"], batch["next_obs"])
+        y = self.algo.td_target(params, target, z_next, batch, k_target)
+
+        def joint_loss(critic, online):
+            z, r_loss, r_metrics = self.repr.forward(
+                online, target["repr"], batch["obs"], batch["action"], batch["next_obs"], k_repr
+            )
+            q_loss, q_metrics = self.algo.critic_loss(critic, z, batch["action"], y)
+            r_metrics = {
+                k if k.startswith("repr") else f"repr_{k}": v for k, v in r_metrics.items()
+            }
+            metrics = {**q_metrics, **r_metrics, "repr_loss": r_loss, "critic_loss": q_loss}
+            return q_loss + self.repr_config.coef * r_loss, metrics
+
+        (_, metrics), (g_critic, g_repr) = jax.value_and_grad(
+            joint_loss, argnums=(0, 1), has_aux=True
+        )(params["critic"], params["repr"])
+        critic, opt_critic = _apply(txs["critic"], g_critic, opt_state["critic"], params["critic"])
+        online, opt_repr = _apply(txs["repr"], g_repr, opt_state["repr"], params["repr"])
+        params = {**params, "critic": critic, "repr": online}
+        opt_state = {**opt_state, "critic": opt_critic, "repr": opt_repr}
+        target = {**target, "repr": self.repr.update_target(online, target["repr"])}
+        state = AgentState(params=params, target=target, opt_state=opt_state)
+        if self.algo.soft_targets:
+            state, actor_metrics = self._actor_step(state, batch, k_actor, update_index, txs)
+            metrics = {**metrics, **actor_metrics}
+        return state, metrics
+
+    def _actor_step(self, state: AgentState, batch, key, update_index, txs):
+        """Actor (+ temperature) step and soft target updates, when the schedule says."""
+        params = state.params
+        z = self.repr.actor_features(params["repr"], state.target["repr"], batch["obs"])
+        zeros = jax.eval_shape(lambda: self.algo.actor_loss(params["actor"], params, z, key)[1])
+        zeros = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), zeros)
+
+        def step(state: AgentState):
+            params, target, opt_state = state.params, state.target, state.opt_state
+            grads, metrics = jax.grad(self.algo.actor_loss, has_aux=True)(
+                params["actor"], params, z, key
+            )
+            actor, opt_actor = _apply(txs["actor"], grads, opt_state["actor"], params["actor"])
+            params, opt_state = {**params, "actor": actor}, {**opt_state, "actor": opt_actor}
+            if "log_alpha" in params:
+                g_alpha = jax.grad(self.algo.alpha_loss)(params["log_alpha"], metrics["logp"])
+                log_alpha, opt_alpha = _apply(
+                    txs["log_alpha"], g_alpha, opt_state["log_alpha"], params["log_alpha"]
+                )
+                params = {**params, "log_alpha": log_alpha}
+                opt_state = {**opt_state, "log_alpha": opt_alpha}
+            tau = self.config.tau
+            target = {
+                **target,
+                **{n: polyak(params[n], target[n], tau) for n in self.algo.soft_targets},
+            }
+            return AgentState(params=params, target=target, opt_state=opt_state), metrics
+
+        return jax.lax.cond(self.algo.actor_due(update_index), step, lambda s: (s, zeros), state)
+
+    def on_iteration(self, state: AgentState, iteration) -> AgentState:
+        """Per env-iteration hook (DQN's hard target copy every N env steps)."""
+        return state.replace(target=self.algo.on_iteration(state.params, state.target, iteration))

@@ -1,0 +1,67 @@
+"""DQN (SB3 defaults): Huber loss, epsilon-greedy, hard target copy every N env steps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from jaxogn.agents import losses
+from jaxogn.agents.base import polyak
+from jaxogn.agents.networks import QNetwork
+from jaxogn.config import AgentConfig
+
+
+def linear_epsilon(cfg: AgentConfig, progress):
+    """SB3's linear schedule: ``eps_start -> eps_end`` over the first ``eps_fraction``."""
+    frac = jnp.clip(progress / cfg.eps_fraction, 0.0, 1.0)
+    return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+
+
+@dataclass(frozen=True)
+class DQN:
+    """Q-learning over features z with ``num_actions`` discrete actions.
+
+    ``target_every`` is the hard-update period in env iterations (SB3 counts env
+    steps: ``target_update_interval // num_envs``).
+    """
+
+    config: AgentConfig
+    num_actions: int
+    target_every: int
+    soft_targets: tuple[str, ...] = ()
+
+    @property
+    def net(self) -> QNetwork:
+        return QNetwork(self.config.hidden, self.num_actions)
+
+    def init(self, key, z_dim: int):
+        q = self.net.init(key, jnp.zeros((1, z_dim)))
+        return {"critic": q}, {"critic": q}
+
+    def act(self, params, z, key, progress, explore: bool):
+        greedy = jnp.argmax(self.net.apply(params["critic"], z), axis=-1).astype(jnp.int32)
+        if not explore:
+            return greedy
+        k_rand, k_coin = jax.random.split(key)
+        random = jax.random.randint(k_rand, greedy.shape, 0, self.num_actions)
+        coin = jax.random.uniform(k_coin, greedy.shape) < linear_epsilon(self.config, progress)
+        return jnp.where(coin, random, greedy)
+
+    def td_target(self, params, target, z_next, batch, key):
+        q_next = self.net.apply(target["critic"], z_next)
+        return losses.dqn_target(q_next, batch["reward"], batch["terminated"], self.config.gamma)
+
+    def critic_loss(self, critic, z, action, target):
+        q = self.net.apply(critic, z)
+        return losses.dqn_loss(q, action, target), {"q": jnp.mean(jnp.max(q, axis=-1))}
+
+    def on_iteration(self, params, target, iteration):
+        due = iteration % self.target_every == 0
+        critic = jax.lax.cond(
+            due,
+            lambda: polyak(params["critic"], target["critic"], self.config.tau),
+            lambda: target["critic"],
+        )
+        return {**target, "critic": critic}

@@ -1,0 +1,65 @@
+"""TD3 (SB3 defaults): twin critics, target policy smoothing, delayed actor updates."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from jaxogn.agents import losses
+from jaxogn.agents.networks import DeterministicActor, TwinCritic
+from jaxogn.config import AgentConfig
+
+
+@dataclass(frozen=True)
+class TD3:
+    """Deterministic actor-critic over features z with ``action_dim`` continuous actions."""
+
+    config: AgentConfig
+    action_dim: int
+    soft_targets: tuple[str, ...] = ("critic", "actor")
+
+    @property
+    def actor(self) -> DeterministicActor:
+        return DeterministicActor(self.config.hidden, self.action_dim)
+
+    @property
+    def critic(self) -> TwinCritic:
+        return TwinCritic(self.config.hidden)
+
+    def init(self, key, z_dim: int):
+        k_actor, k_critic = jax.random.split(key)
+        z, a = jnp.zeros((1, z_dim)), jnp.zeros((1, self.action_dim))
+        params = {"actor": self.actor.init(k_actor, z), "critic": self.critic.init(k_critic, z, a)}
+        return params, dict(params)
+
+    def act(self, params, z, key, progress, explore: bool):
+        action = self.actor.apply(params["actor"], z)
+        if not explore:
+            return action
+        noise = self.config.exploration_noise * jax.random.normal(key, action.shape)
+        return jnp.clip(action + noise, -1.0, 1.0)
+
+    def td_target(self, params, target, z_next, batch, key):
+        cfg = self.config
+        a_next = losses.smoothed_target_action(
+            self.actor.apply(target["actor"], z_next), key, cfg.target_noise, cfg.target_noise_clip
+        )
+        q_next = self.critic.apply(target["critic"], z_next, a_next)
+        return losses.td3_target(q_next, batch["reward"], batch["terminated"], cfg.gamma)
+
+    def critic_loss(self, critic, z, action, target):
+        q = self.critic.apply(critic, z, action)
+        return losses.twin_mse(q, target, 1.0), {"q": jnp.mean(q[0])}
+
+    def actor_due(self, update_index):
+        return (update_index + 1) % self.config.policy_delay == 0
+
+    def actor_loss(self, actor, params, z, key):
+        q1 = self.critic.apply(params["critic"], z, self.actor.apply(actor, z))[0]
+        loss = losses.td3_actor_loss(q1)
+        return loss, {"actor_loss": loss}
+
+    def on_iteration(self, params, target, iteration):
+        return target
