@@ -1,0 +1,72 @@
+"""Shared test setup: a persistent JAX compilation cache and env-state builders."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+from jaxogn.dynamics import RigidBody, euler_to_quat
+from jaxogn.env import EnvParams, EnvState, SimState
+from jaxogn.pid import pid_reset
+
+
+def pytest_configure(config):
+    """Keep compiled XLA programs under the pytest cache so that reruns skip compiling."""
+    cache_dir = config.cache.mkdir("jax_compilation_cache")
+    jax.config.update("jax_compilation_cache_dir", str(cache_dir))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+def sim_at(params: EnvParams, pos, yaw=0.0, roll=0.0, vel=(0.0, 0.0, 0.0)) -> SimState:
+    """A vehicle at ``pos`` (3,) m with heading ``yaw`` and roll ``roll`` (rad), world
+    velocity ``vel`` (m/s), no rotation, motors at hover thrust and the PID reset there."""
+    body = RigidBody(
+        pos=jnp.asarray(pos, jnp.float32),
+        quat=euler_to_quat(jnp.float32(roll), jnp.float32(0.0), jnp.float32(yaw)),
+        vel=jnp.asarray(vel, jnp.float32),
+        omega=jnp.zeros(3, jnp.float32),
+    )
+    hover = params.vehicle.mass * params.vehicle.gravity / 4.0
+    return SimState(
+        body=body, motor=jnp.full(4, hover, jnp.float32), pid=pid_reset(params.pid, body)
+    )
+
+
+def state_at(
+    params: EnvParams,
+    pos,
+    target,
+    yaw=0.0,
+    roll=0.0,
+    vel=(0.0, 0.0, 0.0),
+    time=0.0,
+    outside_count=0,
+    risk_count=0,
+    still_time=0.0,
+) -> EnvState:
+    """A constructed episode state: ``sim_at(...)`` flying toward ``target`` (3,) m with
+    the given clock (s) and termination counters."""
+    return EnvState(
+        sim=sim_at(params, pos, yaw, roll, vel),
+        target=jnp.asarray(target, jnp.float32),
+        target_index=jnp.zeros((), jnp.int32),
+        time=jnp.float32(time),
+        steps=jnp.zeros((), jnp.int32),
+        outside_count=jnp.int32(outside_count),
+        risk_count=jnp.int32(risk_count),
+        still_time=jnp.float32(still_time),
+    )
+
+
+def stack(trees):
+    """Stack a list of equally shaped pytrees into one batched pytree."""
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
+
+
+@pytest.fixture(scope="session")
+def build():
+    """Builders of constructed states: ``build.sim``, ``build.state``, ``build.stack``."""
+    return SimpleNamespace(sim=sim_at, state=state_at, stack=stack)
