@@ -24,7 +24,16 @@ Not native MJCF: the linear drag (body-frame coefficients) is applied as a world
 force at the centre of mass through ``xfrc_applied``, computed from the state at the
 start of the step with ``dynamics.drag_force``, as the analytic backend does. The
 model has no floor and disables contacts, constraints, springs/dampers and Euler
-damping, so a step is only the smooth dynamics and the semi-implicit Euler update.
+damping, so a step is only the smooth dynamics and the semi-implicit Euler update;
+the sparse mass-matrix path (``jacobian="sparse"``) avoids a batched Cholesky, which
+XLA runs serially on the CPU.
+
+Cost: MJX's general articulated-body pipeline (kinematics, composite inertia,
+transmission Jacobians, ~120 fused kernels per step) does far more work than the
+closed-form Newton-Euler of ``dynamics.analytic_step`` for one rigid body, so the
+analytic backend is the one to train with; this one cross-checks it against MuJoCo and
+is the starting point for anything the closed form cannot do (contacts, a floor,
+payloads, other bodies).
 """
 
 from __future__ import annotations
@@ -115,7 +124,7 @@ def crazyflie_mjcf(params: VehicleParams | None = None, dt: float = DEFAULT_DT) 
         '<mujoco model="crazyflie">',
         "  <!-- Written by jaxogn.mjx_backend.crazyflie_mjcf from VehicleParams. -->",
         '  <compiler angle="radian" autolimits="true"/>',
-        f'  <option timestep="{_num(dt)}" integrator="Euler" '
+        f'  <option timestep="{_num(dt)}" integrator="Euler" jacobian="sparse" '
         f'gravity="0 0 {_num(-p["gravity"])}" density="0" viscosity="0">',
         '    <flag contact="disable" constraint="disable" spring="disable" damper="disable" '
         'eulerdamp="disable"/>',
