@@ -12,8 +12,16 @@ import numpy as np
 import pytest
 
 from jaxogn import env
-from jaxogn.dynamics import RigidBody, accelerations, analytic_step, euler_to_quat, quat_to_euler
-from jaxogn.mjx_backend import crazyflie_mjcf, mjx_step, shipped_mjcf
+from jaxogn.dynamics import (
+    RigidBody,
+    accelerations,
+    analytic_step,
+    drag_force,
+    euler_to_quat,
+    quat_to_euler,
+    quat_to_rotmat,
+)
+from jaxogn.mjx_backend import crazyflie_mjcf, mjx, mjx_step, shipped_mjcf, vehicle_model
 from jaxogn.vehicle import VehicleParams
 
 DT = 0.002
@@ -52,6 +60,41 @@ def test_mjcf_follows_params_and_rejects_tracers():
     np.testing.assert_allclose(model.actuator_gear[:, 5], [0.007, -0.007, 0.007, -0.007])
     with pytest.raises(ValueError, match="concrete VehicleParams.mass"):
         jax.jit(lambda m: crazyflie_mjcf(VehicleParams(mass=m)))(0.03)
+
+
+def test_params_written_into_the_template_equal_a_model_compiled_from_them():
+    """MuJoCo's compiler is the reference for the fields ``vehicle_model`` writes, and a
+    step of the compiled model equals ``mjx_step`` (no other derived field matters)."""
+    params = VehicleParams(mass=0.033, inertia=(2e-5, 1.8e-5, 3.1e-5), arm=0.06, gravity=9.7)
+    compiled = mjx.put_model(mujoco.MjModel.from_xml_string(crazyflie_mjcf(params, dt=0.004)))
+    written = vehicle_model(params, 0.004)
+    for field in ("body_mass", "body_subtreemass", "body_inertia", "site_pos", "actuator_gear"):
+        np.testing.assert_allclose(getattr(written, field), getattr(compiled, field), rtol=1e-6)
+    np.testing.assert_allclose(written.opt.gravity, compiled.opt.gravity, rtol=1e-7)
+    np.testing.assert_allclose(written.opt.timestep, compiled.opt.timestep, rtol=1e-7)
+    body = RigidBody(
+        jnp.array([0.1, 0.2, 1.0]),
+        euler_to_quat(0.2, -0.1, 0.5),
+        jnp.array([0.4, -0.2, 0.1]),
+        jnp.array([1.0, -2.0, 0.5]),
+    )
+    thrust = jnp.array([0.04, 0.09, 0.05, 0.08])
+    ours = jax.jit(mjx_step)(params, body, thrust, 0.004)
+
+    @jax.jit
+    def reference(body):
+        data = mjx.make_data(compiled).replace(
+            qpos=jnp.concatenate([body.pos, body.quat]),
+            qvel=jnp.concatenate([body.vel, body.omega]),
+            ctrl=thrust,
+        )
+        drag = drag_force(params, quat_to_rotmat(body.quat), body.vel)
+        data = mjx.step(compiled, data.replace(xfrc_applied=data.xfrc_applied.at[1, :3].set(drag)))
+        return data.qpos, data.qvel
+
+    qpos, qvel = reference(body)
+    np.testing.assert_allclose(jnp.concatenate([ours.pos, ours.quat]), qpos, atol=1e-7)
+    np.testing.assert_allclose(jnp.concatenate([ours.vel, ours.omega]), qvel, atol=1e-6)
 
 
 def _stack(items):
