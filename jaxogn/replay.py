@@ -15,9 +15,12 @@ which the train loop avoids by sampling only after ``learning_starts``.
 
 Writes: one transition (n = 1) is a ``dynamic_update_slice`` at the write position,
 which XLA performs in place inside a loop on every backend and which never has to
-wrap. A batch of n > 1 transitions may wrap around the end, so it is one scatter of
-n rows at ``(position + arange(n)) % capacity`` with unique, in-bounds indices (the
-hints let XLA skip the collision handling and bounds checks on GPU).
+wrap (XLA's CPU pipeline turns a one-row scatter into the same op, seen in the
+optimised HLO; the explicit path does not rely on that rewrite elsewhere). A batch
+of n > 1 transitions may wrap around the end, so it is one scatter of n rows at
+``(position + arange(n)) % capacity`` with unique, in-bounds indices (the hints let
+XLA skip collision handling and bounds checks). A single slice of n rows would be
+cheaper but is only correct when no add wraps, which the buffer cannot guarantee.
 """
 
 from __future__ import annotations
