@@ -36,7 +36,8 @@ def require(name: str, value, ok, what: str) -> None:
     if arr.size == 0 and arr.ndim < 2:
         raise ValueError(f"{name} must be {what}, got an empty value")
     if not np.all(ok(arr)):
-        raise ValueError(f"{name} must be {what}, got {value!r}")
+        got = repr(value) if arr.ndim <= 1 and arr.size <= 8 else f"an array of shape {arr.shape}"
+        raise ValueError(f"{name} must be {what}, got {got}")
 
 
 def require_positive(name: str, value) -> None:
