@@ -422,17 +422,19 @@ def render_trajectory(
 
 
 def episode_from_eval(data, seed: int, target: int, trial: int) -> dict[str, np.ndarray]:
-    """One episode of an evaluation file's arrays.
+    """One episode of an evaluation file's arrays (as ``jaxogn.runner.eval_arrays``
+    writes them: the pose after each agent step).
 
     Args:
         data: mapping with ``positions`` (S, 24, trials, T, 3) m, ``yaw`` (S, 24,
             trials, T) rad, ``valid`` (S, 24, trials, T) bool, ``targets`` (24, 3) m and
-            optionally ``times`` (S, 24, trials, T) s.
+            optionally ``start`` (3,) m (prepended with yaw 0, the task's start
+            heading) and ``times`` (S, 24, trials, T) s.
         seed, target, trial: indices.
 
     Returns:
         dict with ``positions`` (n, 3), ``yaw`` (n,), ``target`` (3,) and ``times``
-        (n,) or None, over the valid samples.
+        (n,) or None, over the valid samples (float64).
     """
     for key in ("positions", "yaw", "valid", "targets"):
         if key not in data:
@@ -448,11 +450,17 @@ def episode_from_eval(data, seed: int, target: int, trial: int) -> dict[str, np.
     mask = valid[seed, target, trial]
     if not mask.any():
         raise ValueError(f"episode (seed {seed}, target {target}, trial {trial}) is empty")
-    times = data["times"][seed, target, trial][mask] if "times" in data else None
+    pick = lambda key: np.asarray(data[key][seed, target, trial], np.float64)[mask]
+    positions, yaw = pick("positions"), pick("yaw")
+    times = pick("times") if "times" in data else None
+    if "start" in data:
+        positions = np.concatenate([np.asarray(data["start"], np.float64)[None], positions])
+        yaw = np.concatenate([[0.0], yaw])
+        times = None if times is None else np.concatenate([[0.0], times])
     return {
-        "positions": np.asarray(data["positions"][seed, target, trial])[mask],
-        "yaw": np.asarray(data["yaw"][seed, target, trial])[mask],
-        "target": np.asarray(data["targets"][target]),
+        "positions": positions,
+        "yaw": yaw,
+        "target": np.asarray(data["targets"][target], np.float64),
         "times": times,
     }
 

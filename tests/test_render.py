@@ -59,6 +59,11 @@ def test_episode_from_eval_selects_the_valid_samples():
     np.testing.assert_array_equal(ep["yaw"], data["yaw"][1, 7, 2, :n])
     np.testing.assert_array_equal(ep["target"], data["targets"][7])
     assert ep["times"] is None
+    start = np.array([0.0, 0.0, 1.0])
+    ep = render.episode_from_eval(dict(data, start=start), seed=1, target=7, trial=2)
+    np.testing.assert_array_equal(ep["positions"][0], start)
+    np.testing.assert_array_equal(ep["positions"][1:], data["positions"][1, 7, 2, :n])
+    np.testing.assert_array_equal(ep["yaw"], np.r_[0.0, data["yaw"][1, 7, 2, :n]])
     with pytest.raises(ValueError, match="--target 24 out of range"):
         render.episode_from_eval(data, seed=0, target=24, trial=0)
     with pytest.raises(ValueError, match="empty"):
@@ -158,15 +163,16 @@ def test_cli_renders_an_evaluation_episode(tmp_path, monkeypatch):
         "yaw": np.zeros(shape),
         "valid": np.zeros(shape, bool),
         "targets": np.tile([0.95, 0.0, 1.0], (24, 1)),
+        "start": positions[0],
     }
-    data["positions"][0, 3, 1, :4], data["yaw"][0, 3, 1, :4] = positions, yaw
-    data["valid"][0, 3, 1, :4] = True
+    data["positions"][0, 3, 1, :3], data["yaw"][0, 3, 1, :3] = positions[1:], yaw[1:]
+    data["valid"][0, 3, 1, :3] = True
     np.savez(tmp_path / "eval.npz", **data)
     out = tmp_path / "flight.gif"
     args = [str(tmp_path / "eval.npz"), "--target", "3", "--trial", "1", "--out", str(out)]
     assert (
         render.main(args + ["--width", "48", "--height", "32", "--fps", "10", "--dt", "0.1"]) == 0
     )
-    # 4 samples 0.1 s apart at 10 fps: one frame per sample.
+    # The start and 3 samples 0.1 s apart at 10 fps: one frame per sample.
     frames = _frames(out)
     assert len(frames) == 4 and frames[0].shape == (32, 48, 3)
