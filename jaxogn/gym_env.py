@@ -57,8 +57,11 @@ def _check_actions(params: EnvParams, actions, batch_shape: tuple[int, ...]) -> 
                 f"discrete actions must be integers of shape {batch_shape}, got "
                 f"{arr.dtype} of shape {arr.shape}"
             )
-        if np.any((arr < 0) | (arr >= NUM_DISCRETE_ACTIONS)):
-            raise ValueError(f"discrete actions must be in [0, {NUM_DISCRETE_ACTIONS}), got {arr}")
+        bad = (arr < 0) | (arr >= NUM_DISCRETE_ACTIONS)
+        if np.any(bad):
+            raise ValueError(
+                f"discrete actions must be in [0, {NUM_DISCRETE_ACTIONS}), got {_first(arr, bad)}"
+            )
         return arr.astype(np.int32)
     if arr.shape != (*batch_shape, 4) or not np.issubdtype(arr.dtype, np.number):
         raise ValueError(
@@ -66,23 +69,56 @@ def _check_actions(params: EnvParams, actions, batch_shape: tuple[int, ...]) -> 
             f"{arr.dtype} of shape {arr.shape}"
         )
     arr = arr.astype(np.float32)
-    if not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > 1.0):
-        raise ValueError(f"continuous actions must be finite and in [-1, 1], got {arr}")
+    bad = ~(np.abs(arr) <= 1.0)  # also catches NaN
+    if np.any(bad):
+        raise ValueError(
+            f"continuous actions must be finite and in [-1, 1], got {_first(arr, bad)}"
+        )
     return arr
 
 
-def _host_info(info: dict) -> dict:
-    """Host info arrays -> NumPy scalars (0-d values) and arrays."""
-    return {k: np.asarray(v)[()] for k, v in info.items()}
+def _first(arr: np.ndarray, bad: np.ndarray) -> str:
+    """The first offending entry of ``arr`` as "value at index (i, ...)"."""
+    index = tuple(int(i) for i in np.argwhere(bad)[0])
+    return f"{arr[index]} at index {index}"
 
 
-@jax.jit
-def _single_step(params: EnvParams, key, state, action):
+def _step_outputs(params: EnvParams, key, state, action):
+    """``(key, state, (obs, reward, terminated, truncated, info))`` of one env step."""
     key, step_key = jax.random.split(key)
     obs, state, reward, terminated, truncated, info = env.step(step_key, state, action, params)
     return key, state, (obs, reward, terminated, truncated, info)
 
 
+def _packed_step(params: EnvParams, key, state, action):
+    """``_step_outputs`` with the host-bound outputs packed into one float32 vector, so
+    that a step costs a single device-to-host transfer (ints and flags are exact)."""
+    key, state, out = _step_outputs(params, key, state, action)
+    flat = [jnp.ravel(leaf).astype(jnp.float32) for leaf in jax.tree.leaves(out)]
+    return key, state, jnp.concatenate(flat)
+
+
+class _Unpacker:
+    """Host-side inverse of the packing in ``_packed_step`` for outputs shaped like
+    ``example`` (a pytree of ``jax.ShapeDtypeStruct``): NumPy arrays, 0-d ones as NumPy
+    scalars."""
+
+    def __init__(self, example):
+        leaves, self.treedef = jax.tree.flatten(example)
+        self.shapes = [leaf.shape for leaf in leaves]
+        self.dtypes = [np.dtype(leaf.dtype) for leaf in leaves]
+        self.splits = np.cumsum([int(np.prod(shape)) for shape in self.shapes])[:-1]
+
+    def __call__(self, flat: np.ndarray):
+        parts = np.split(flat, self.splits)
+        leaves = [
+            p.reshape(shape).astype(dtype)[()]
+            for p, shape, dtype in zip(parts, self.shapes, self.dtypes, strict=True)
+        ]
+        return jax.tree.unflatten(self.treedef, leaves)
+
+
+_single_step = jax.jit(_packed_step)
 _single_reset = jax.jit(env.reset)
 _single_reset_to_target = jax.jit(env.reset_to_target)
 
@@ -104,10 +140,17 @@ class OGNGymEnv(gym.Env):
 
     def __init__(self, params: EnvParams | None = None, **overrides):
         self.params = _params(params, overrides)
+        self._device_params = jax.device_put(self.params)  # no host conversion per call
         self.action_space, self.observation_space = _spaces(self.params)
         self._num_targets = int(np.asarray(self.params.task.targets).shape[0])
         self._key = None
         self._state = None
+        key = jax.random.key(0)
+        _, state = jax.eval_shape(env.reset, key, self._device_params)
+        shape, dtype = ((), np.int32) if self.params.discrete else ((4,), np.float32)
+        action = jax.ShapeDtypeStruct(shape, dtype)
+        outputs = jax.eval_shape(_step_outputs, self._device_params, key, state, action)
+        self._unpack = _Unpacker(outputs[2])
 
     @property
     def state(self):
@@ -121,7 +164,7 @@ class OGNGymEnv(gym.Env):
         target_index = (options or {}).get("target_index")
         if target_index is None:
             self._key, reset_key = jax.random.split(self._key)
-            obs, self._state = _single_reset(reset_key, self.params)
+            obs, self._state = _single_reset(reset_key, self._device_params)
         else:
             if not (
                 isinstance(target_index, int | np.integer) and 0 <= target_index < self._num_targets
@@ -130,16 +173,18 @@ class OGNGymEnv(gym.Env):
                     f"options['target_index'] must be an int in [0, {self._num_targets}), "
                     f"got {target_index!r}"
                 )
-            obs, self._state = _single_reset_to_target(self.params, np.int32(target_index))
+            obs, self._state = _single_reset_to_target(self._device_params, np.int32(target_index))
         return np.asarray(obs), {"target_index": np.asarray(self._state.target_index)[()]}
 
     def step(self, action):
         if self._state is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         action = _check_actions(self.params, action, ())
-        self._key, self._state, out = _single_step(self.params, self._key, self._state, action)
-        obs, reward, terminated, truncated, info = jax.device_get(out)
-        return obs, float(reward), bool(terminated), bool(truncated), _host_info(info)
+        self._key, self._state, out = _single_step(
+            self._device_params, self._key, self._state, action
+        )
+        obs, reward, terminated, truncated, info = self._unpack(np.asarray(out))
+        return obs, float(reward), bool(terminated), bool(truncated), info
 
 
 def _vector_reset(params: EnvParams, key, num_envs: int):
@@ -178,6 +223,7 @@ class OGNVectorEnv(VectorEnv):
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         self.params = _params(params, overrides)
+        self._device_params = jax.device_put(self.params)
         self.num_envs = num_envs
         self.single_action_space, self.single_observation_space = _spaces(self.params)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -191,7 +237,9 @@ class OGNVectorEnv(VectorEnv):
             raise ValueError(f"OGNVectorEnv.reset takes no options, got {sorted(options)}")
         if seed is not None or self._key is None:
             self._key = jax.random.key(int(self.np_random.integers(2**31)))
-        self._key, self.state, obs = _vector_reset_jit(self.params, self._key, self.num_envs)
+        self._key, self.state, obs = _vector_reset_jit(
+            self._device_params, self._key, self.num_envs
+        )
         return np.asarray(obs), {}
 
     def step(self, actions):
@@ -199,7 +247,7 @@ class OGNVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         actions = _check_actions(self.params, actions, (self.num_envs,))
         self._key, self.state, out = _vector_step_jit(
-            self.params, self._key, self.state, jnp.asarray(actions)
+            self._device_params, self._key, self.state, jnp.asarray(actions)
         )
         obs, reward, terminated, truncated, info = jax.device_get(out)
         done = terminated | truncated

@@ -12,7 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
-from jaxogn import wrappers
+from jaxogn import env, wrappers
 from jaxogn.env import CAUSE, EnvParams
 from jaxogn.expert import expert_action
 from jaxogn.gym_env import OGNGymEnv, OGNVectorEnv
@@ -37,9 +37,9 @@ def test_gymnasium_env_checker_passes(single):
 
 
 def test_spaces():
-    env = OGNGymEnv(observation="tc")
-    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
-    assert env.observation_space == gym.spaces.Box(-1.0, 1.0, (16,), np.float32)
+    tc = OGNGymEnv(observation="tc")
+    assert tc.action_space == gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+    assert tc.observation_space == gym.spaces.Box(-1.0, 1.0, (16,), np.float32)
     discrete = OGNGymEnv(EnvParams(action_type="discrete"))
     assert discrete.action_space == gym.spaces.Discrete(9)
     assert discrete.observation_space.shape == (18,)
@@ -67,7 +67,18 @@ def test_reset_seeding_and_target_option(single):
 
 def test_step_returns_host_types(single):
     single.reset(seed=0)
-    obs, reward, terminated, truncated, info = single.step(np.zeros(4, np.float32))
+    key, state = single._key, single.state
+    action = np.array([0.3, -0.2, 0.5, -1.0], np.float32)
+    obs, reward, terminated, truncated, info = single.step(action)
+    # The very transition of the pure ``jaxogn.env.step`` (same key and state).
+    ref = env.step(jax.random.split(key)[1], state, jnp.asarray(action), single.params)
+    np.testing.assert_allclose(obs, ref[0], atol=1e-6)
+    assert reward == pytest.approx(float(ref[2]), abs=1e-5)
+    assert (terminated, truncated) == (bool(ref[3]), bool(ref[4]))
+    assert info.keys() == ref[5].keys()
+    for k, v in ref[5].items():
+        np.testing.assert_allclose(info[k], v, atol=1e-5, err_msg=k)
+        assert info[k].dtype == v.dtype, k
     assert isinstance(obs, np.ndarray) and obs.dtype == np.float32 and obs.shape == (18,)
     assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
     for key in ("r_dist", "r_ori", "r_elev", "r_pose", "r_vel", "r_penalty", "r_fail", "cause"):
@@ -88,15 +99,15 @@ def test_invalid_continuous_actions_raise(single, action):
 
 
 def test_invalid_discrete_actions_raise():
-    env = OGNGymEnv(action_type="discrete", observation="base")
+    discrete = OGNGymEnv(action_type="discrete", observation="base")
     with pytest.raises(gym.error.ResetNeeded):
-        env.step(0)
-    env.reset(seed=0)
+        discrete.step(0)
+    discrete.reset(seed=0)
     for action in (9, -1, 2.0, np.array([1, 2])):
         with pytest.raises(ValueError, match="discrete actions"):
-            env.step(action)
-    assert env.step(np.int64(8))[0].shape == (12,)
-    assert env.step(np.array([3]))[0].shape == (12,)
+            discrete.step(action)
+    assert discrete.step(np.int64(8))[0].shape == (12,)
+    assert discrete.step(np.array([3]))[0].shape == (12,)
 
 
 def test_expert_succeeds_through_the_gym_env(single):

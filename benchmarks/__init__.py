@@ -1,0 +1,1 @@
+"""Benchmark scripts (spec: shared/spec/benchmarks.md); results go to BENCHMARKS.md."""

@@ -1,0 +1,170 @@
+"""Environment throughput: agent steps/s and physics steps/s per backend and batch size.
+
+Random uniform actions, auto-reset on (``jaxogn.wrappers.step``), ``--steps`` agent
+steps as one ``lax.scan`` inside one jit over ``n`` vmapped envs; compile time apart, a
+warm-up call, then the median of ``--repeats`` calls (``jax.block_until_ready``).
+
+Physics steps count the 2 ms steps actually simulated, 16 x k per agent step with k the
+drawn reaction time (5..7 periods); ``masked`` counts the 16 x k_max steps that run under
+vmap (the periods past k are computed and discarded).
+
+    python -m benchmarks.env_throughput --sizes 1,1024 --backend analytic --steps 50 \\
+        --repeats 3 --out results.json
+"""
+
+from __future__ import annotations
+
+import sys
+
+import jax
+import jax.numpy as jnp
+
+from benchmarks.common import (
+    base_parser,
+    int_list,
+    machine_info,
+    markdown_table,
+    str_list,
+    time_jitted,
+    write_json,
+)
+from jaxogn import wrappers
+from jaxogn.env import BACKENDS, EnvParams
+
+COLUMNS = (
+    ("backend", "backend", "s"),
+    ("num_envs", "envs", ","),
+    ("steps", "steps", "d"),
+    ("compile_s", "compile s", ".1f"),
+    ("median_s", "median s", ".3f"),
+    ("agent_steps_per_s", "agent steps/s", ",.0f"),
+    ("physics_steps_per_s", "physics steps/s", ",.0f"),
+    ("masked_physics_steps_per_s", "incl. masked/s", ",.0f"),
+)
+
+
+def rollout_fn(params: EnvParams, num_envs: int, steps: int):
+    """``(key, state) -> (state, periods)``: ``steps`` auto-reset agent steps of random
+    actions for ``num_envs`` envs; ``periods`` is the total of drawn control periods."""
+    batched_step = jax.vmap(wrappers.step, in_axes=(0, 0, 0, None))
+
+    def one(carry, key):
+        state, periods = carry
+        action_key, step_key = jax.random.split(key)
+        action = jax.random.uniform(action_key, (num_envs, 4), minval=-1.0, maxval=1.0)
+        keys = jax.random.split(step_key, num_envs)
+        _, state, _, _, _, info = batched_step(keys, state, action, params)
+        return (state, periods + jnp.sum(info["periods"])), None
+
+    def rollout(key, state):
+        carry = (state, jnp.zeros((), jnp.float32))
+        return jax.lax.scan(one, carry, jax.random.split(key, steps))[0]
+
+    return rollout
+
+
+def measure(backend: str, num_envs: int, steps: int, repeats: int, unroll) -> dict:
+    """One benchmark point: timings and rates."""
+    params = EnvParams(backend=backend, unroll=unroll)
+    keys = jax.random.split(jax.random.key(0), num_envs)
+    _, state = jax.jit(jax.vmap(wrappers.reset, in_axes=(0, None)))(keys, params)
+    timing, (_, periods) = time_jitted(
+        rollout_fn(params, num_envs, steps), jax.random.key(1), state, repeats=repeats
+    )
+    agent_steps = num_envs * steps
+    physics = float(periods) * params.substeps
+    masked = agent_steps * params.k_max * params.substeps
+    return {
+        "backend": backend,
+        "num_envs": num_envs,
+        "steps": steps,
+        "compile_s": timing.compile_s,
+        "median_s": timing.median_s,
+        "min_s": timing.min_s,
+        "times_s": list(timing.times_s),
+        "mean_periods": float(periods) / agent_steps,
+        "agent_steps_per_s": agent_steps / timing.median_s,
+        "physics_steps_per_s": physics / timing.median_s,
+        "masked_physics_steps_per_s": masked / timing.median_s,
+    }
+
+
+def run_backend(backend: str, sizes, steps: int, repeats: int, max_seconds: float, unroll):
+    """Every size in increasing order, stopping before a point predicted (linearly from the
+    last one) to take longer than ``max_seconds`` per call or when memory runs out."""
+    rows, notes = [], []
+    for i, num_envs in enumerate(sorted(sizes)):
+        if rows:
+            last = rows[-1]
+            predicted = last["median_s"] * num_envs / last["num_envs"]
+            if predicted > max_seconds:
+                skipped = ", ".join(f"{n:,}" for n in sorted(sizes)[i:])
+                notes.append(
+                    f"{backend}: stopped before {skipped} envs (predicted {predicted:.0f} s "
+                    f"per call > --max-seconds {max_seconds:g})"
+                )
+                break
+        try:
+            row = measure(backend, num_envs, steps, repeats, unroll)
+        except jax.errors.JaxRuntimeError as err:
+            if "RESOURCE_EXHAUSTED" not in str(err):
+                raise
+            notes.append(f"{backend}: out of memory at {num_envs:,} envs")
+            break
+        rows.append(row)
+        print(markdown_table([row], COLUMNS).splitlines()[-1], flush=True)
+    return rows, notes
+
+
+def main(argv=None) -> dict:
+    parser = base_parser(__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int_list, default=int_list("1,1K,16K,256K,1M"))
+    parser.add_argument("--backend", type=str_list, default=["analytic"])
+    parser.add_argument("--steps", type=int, default=50, help="agent steps per timed call")
+    parser.add_argument(
+        "--max-seconds",
+        type=float,
+        default=30.0,
+        help="skip sizes predicted to take longer than this per timed call",
+    )
+    parser.add_argument(
+        "--unroll",
+        choices=("auto", "true", "false"),
+        default="auto",
+        help="unroll the physics steps of a control period (auto: on accelerators)",
+    )
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.sizes, args.steps, args.repeats = [1, 64], 5, 2
+    unknown = sorted(set(args.backend) - set(BACKENDS))
+    if unknown:
+        parser.error(f"unknown backend(s) {unknown}; choose from {', '.join(BACKENDS)}")
+    if args.steps < 1 or args.repeats < 1:
+        parser.error("--steps and --repeats must be >= 1")
+    unroll = {"auto": None, "true": True, "false": False}[args.unroll]
+
+    info = machine_info()
+    print(f"# env throughput on {info['device']} ({info['cpu']}), jax {info['jax']}")
+    print(markdown_table([], COLUMNS))
+    rows, notes = [], []
+    for backend in args.backend:
+        backend_rows, backend_notes = run_backend(
+            backend, args.sizes, args.steps, args.repeats, args.max_seconds, unroll
+        )
+        rows += backend_rows
+        notes += backend_notes
+    for note in notes:
+        print(f"note: {note}")
+    payload = {
+        "benchmark": "env_throughput",
+        "machine": info,
+        "config": {k: v for k, v in vars(args).items() if k != "out"},
+        "results": rows,
+        "notes": notes,
+    }
+    write_json(args.out, payload)
+    return payload
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
