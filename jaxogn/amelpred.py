@@ -72,10 +72,11 @@ def diagonal_gaussian_kl(
 
 
 def normalised_l2(targets: jnp.ndarray, predictions: jnp.ndarray) -> jnp.ndarray:
-    """SPR's loss: sum_d (n(y) - n(y_hat))^2 with n = ``l2_normalise(., 1e-3)``, mean over
-    the batch. Equals 2 - 2 cos(y, y_hat) for vectors longer than 1e-3. (B, d) -> ()."""
+    """The spec's SPR loss: 2 sum_d (n(y) - n(y_hat))^2 with n = ``l2_normalise(., 1e-3)``,
+    mean over the batch. Equals 4 - 4 cos(y, y_hat) for vectors longer than 1e-3 (twice
+    the normalised MSE of SPR's own code). (B, d) -> ()."""
     diff = l2_normalise(targets, SPR_NORM_EPS) - l2_normalise(predictions, SPR_NORM_EPS)
-    return jnp.mean(jnp.sum(jnp.square(diff), axis=-1))
+    return 2.0 * jnp.mean(jnp.sum(jnp.square(diff), axis=-1))
 
 
 def squared_l2(predictions: jnp.ndarray, targets: jnp.ndarray) -> jnp.ndarray:

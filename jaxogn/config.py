@@ -141,7 +141,8 @@ class TrainConfig:
         agent, repr: sub-configs.
         observation: 'ts' (target sensors) or 'tc' (target coordinates).
         backend: physics backend, 'analytic' or 'mjx'.
-        targets: training/evaluation targets (m), or None for the 24 of the task.
+        task: overrides of ``jaxogn.task.TaskParams`` fields (e.g. ``targets`` as a list
+            of (x, y, z) m, ``episode_time``); empty = the paper's task.
         num_seeds: seeds trained in parallel (a vmap axis).  seed: base seed.
         total_steps: env transitions per seed.  chunk_steps: transitions per chunk.
         num_envs: parallel envs per seed.  learning_starts: random-action transitions.
@@ -155,7 +156,7 @@ class TrainConfig:
     repr: ReprConfig = field(default_factory=ReprConfig)
     observation: str = "ts"
     backend: str = "analytic"
-    targets: tuple[tuple[float, float, float], ...] | None = None
+    task: dict = field(default_factory=dict)
     num_seeds: int = 5
     seed: int = 0
     total_steps: int = 450_000
@@ -196,8 +197,6 @@ class TrainConfig:
         agent = d.pop("agent")
         agent = AgentConfig(**{**agent, "hidden": tuple(agent["hidden"])})
         rep = ReprConfig(**d.pop("repr"))
-        if d.get("targets") is not None:
-            d["targets"] = tuple(tuple(t) for t in d["targets"])
         d["eval_chunks"] = tuple(d["eval_chunks"])
         return TrainConfig(agent=agent, repr=rep, **d)
 
@@ -322,6 +321,15 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ConfigError(
             f"eval_chunks {cfg.eval_chunks} must be increasing and within 1..{cfg.num_chunks}"
         )
-    if cfg.targets is not None and (len(cfg.targets) == 0 or any(len(t) != 3 for t in cfg.targets)):
-        raise ConfigError("targets must be a non-empty list of (x, y, z) points")
+    _check_task(cfg.task)
     return cfg
+
+
+def _check_task(task: dict) -> None:
+    """Task overrides must name ``TaskParams`` fields and give valid values."""
+    from jaxogn.task import make_task
+
+    try:
+        make_task(task)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"task override: {e}") from None

@@ -42,9 +42,9 @@ def eval_record(trainer: Trainer, results: dict, chunk: int, step: int) -> dict:
 
 
 def chunk_record(trainer: Trainer, logs: dict, chunk: int, seconds: float) -> dict:
-    """The metrics.jsonl line of a chunk (losses and episode stats per seed)."""
+    """The metrics.jsonl line of a chunk (losses and episode stats per seed); ``logs``
+    are host arrays, ``seconds`` the chunk's wall time without compilation."""
     cfg = trainer.config
-    logs = jax.device_get(logs)
     updates = float(logs["updates"])
     return {
         "kind": "chunk",
@@ -99,9 +99,14 @@ def run(config: TrainConfig, out_dir, *, resume: bool = False, force: bool = Fal
             on_record(record)
 
     try:
+        t0 = time.perf_counter()
+        run_chunk = trainer.chunk.lower(state).compile()
+        evaluate = trainer.evaluate.lower(state).compile()
+        emit({"kind": "compile", "chunk": start, "seconds": time.perf_counter() - t0})
         for chunk in range(start + 1, end + 1):
             t0 = time.perf_counter()
-            state, logs = trainer.chunk(state)
+            state, logs = run_chunk(state)
+            logs = jax.device_get(logs)
             record = chunk_record(trainer, logs, chunk, time.perf_counter() - t0)
             emit(record)
             bar.update(config.chunk_steps)
@@ -109,7 +114,7 @@ def run(config: TrainConfig, out_dir, *, resume: bool = False, force: bool = Fal
                             ret=f"{np.mean(record['episode_return']):.1f}")
             step = chunk * config.chunk_steps
             if chunk in config.eval_chunks:
-                results = trainer.evaluate(state)
+                results = evaluate(state)
                 rundir.save_eval(step, eval_arrays(trainer, results, step))
                 record = eval_record(trainer, results, chunk, step)
                 emit(record)

@@ -137,6 +137,27 @@ class TaskParams:
         return self.d_goal + self.goal_threshold / 2.0
 
 
+def make_task(overrides: dict | None = None) -> TaskParams:
+    """``TaskParams`` with field overrides; list values become arrays/tuples as needed.
+
+    Raises ``TypeError`` for unknown fields and ``ValueError`` for bad values.
+    """
+    overrides = dict(overrides or {})
+    unknown = set(overrides) - set(TaskParams.__dataclass_fields__)
+    if unknown:
+        raise TypeError(f"unknown task field(s): {', '.join(sorted(unknown))}")
+    if "targets" in overrides:
+        overrides["targets"] = (
+            np.asarray(overrides["targets"], np.float32).reshape(-1, 3)
+            if np.size(overrides["targets"])
+            else np.zeros((0, 3), np.float32)
+        )
+    for name, value in overrides.items():
+        if isinstance(value, list):
+            overrides[name] = tuple(value)
+    return TaskParams(**overrides)
+
+
 def outside_area(task: TaskParams, pos) -> jnp.ndarray:
     """True when ``pos`` (3,) is outside the flight area."""
     return jnp.any(pos < jnp.asarray(task.area_low)) | jnp.any(pos > jnp.asarray(task.area_high))

@@ -23,7 +23,6 @@ from functools import cached_property
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 
 from jaxogn import replay, wrappers
@@ -31,7 +30,7 @@ from jaxogn.agents import Agent, AgentState, make_agent
 from jaxogn.config import TrainConfig, validate
 from jaxogn.env import EnvParams
 from jaxogn.evaluate import run_episodes
-from jaxogn.task import TaskParams
+from jaxogn.task import make_task
 from jaxogn.wrappers import AutoResetState
 
 #: How many times each jitted function body was traced (the compile-once contract).
@@ -59,13 +58,8 @@ class TrainState:
 
 def env_params(config: TrainConfig) -> EnvParams:
     """The env of a run: observation, backend, action type and targets."""
-    task = (
-        TaskParams()
-        if config.targets is None
-        else TaskParams(targets=np.asarray(config.targets, np.float32))
-    )
     return EnvParams(
-        task=task,
+        task=make_task(config.task),
         observation=config.observation,
         backend=config.backend,
         action_type="discrete" if config.agent.algo == "dqn" else "continuous",

@@ -164,17 +164,17 @@ def test_gaussian_kl_closed_form_and_zero_for_identical():
     np.testing.assert_allclose(np.asarray(same), 0.0, atol=1e-5)
 
 
-def test_spr_loss_is_two_minus_two_cos():
+def test_spr_loss_is_twice_two_minus_two_cos():
     rng = np.random.default_rng(2)
     y, y_hat = rng.normal(size=(2, 10, 6)) * rng.uniform(0.01, 5.0, size=(2, 10, 1))
     cos = np.sum(y * y_hat, -1) / (np.linalg.norm(y, axis=-1) * np.linalg.norm(y_hat, axis=-1))
     loss = normalised_l2(jnp.asarray(y, jnp.float32), jnp.asarray(y_hat, jnp.float32))
-    assert float(loss) == pytest.approx(np.mean(2 - 2 * cos), rel=1e-5)
+    assert float(loss) == pytest.approx(np.mean(2 * (2 - 2 * cos)), rel=1e-5)
     # Below the 1e-3 floor a vector is divided by 1e-3 instead of its norm.
     tiny = np.array([[6e-5, 8e-5, 0.0]])  # norm 1e-4 -> normalised to (0.06, 0.08, 0)
     unit = np.array([[0.0, 0.0, 2.0]])  # -> (0, 0, 1)
     loss = normalised_l2(jnp.asarray(tiny, jnp.float32), jnp.asarray(unit, jnp.float32))
-    assert float(loss) == pytest.approx(0.06**2 + 0.08**2 + 1.0, rel=1e-5)
+    assert float(loss) == pytest.approx(2 * (0.06**2 + 0.08**2 + 1.0), rel=1e-5)
 
 
 def test_ni_loss_is_squared_l2_summed_over_dims():
