@@ -37,8 +37,14 @@ def eval_name(step: int) -> str:
 class RunDir:
     """A run directory opened for writing (see module docstring)."""
 
-    def __init__(self, path, config: TrainConfig, resume: bool = False, force: bool = False,
-                 writer: bool = True):
+    def __init__(
+        self,
+        path,
+        config: TrainConfig,
+        resume: bool = False,
+        force: bool = False,
+        writer: bool = True,
+    ):
         self.path = Path(path)
         self.config = config
         self.writer = writer
@@ -47,11 +53,15 @@ class RunDir:
             saved = json.loads((self.path / "config.json").read_text())
             saved = {k: v for k, v in saved.items() if k in config.to_dict()}
             if TrainConfig.from_dict(saved) != config:
-                raise RunDirError(f"{self.path}: --resume needs the same config as the run's "
-                                  "config.json (it differs)")
+                raise RunDirError(
+                    f"{self.path}: --resume needs the same config as the run's "
+                    "config.json (it differs)"
+                )
         elif exists and not force:
-            raise RunDirError(f"{self.path} already holds a run; pass --resume to continue it "
-                              "or --force to overwrite it")
+            raise RunDirError(
+                f"{self.path} already holds a run; pass --resume to continue it "
+                "or --force to overwrite it"
+            )
         elif exists and force and writer:
             shutil.rmtree(self.path)
         elif resume and not exists:
@@ -66,8 +76,11 @@ class RunDir:
     def _write_config(self) -> None:
         from jaxogn import __version__
 
-        data = {**self.config.to_dict(), "method": self.config.method,
-                "jaxogn_version": __version__}
+        data = {
+            **self.config.to_dict(),
+            "method": self.config.method,
+            "jaxogn_version": __version__,
+        }
         (self.path / "config.json").write_text(json.dumps(data, indent=2) + "\n")
 
     def log(self, record: dict) -> None:

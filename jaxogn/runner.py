@@ -28,8 +28,9 @@ def eval_arrays(trainer: Trainer, results: dict, step: int) -> dict[str, np.ndar
     """Evaluation results (seeds, targets, trials, ...) as the npz file's arrays."""
     out = {k: np.asarray(v, np.float16 if k in _HALF else None) for k, v in results.items()}
     task = trainer.env.task
-    out.update(targets=np.asarray(task.targets), start=np.asarray(task.start_pos),
-               step=np.asarray(step))
+    out.update(
+        targets=np.asarray(task.targets), start=np.asarray(task.start_pos), step=np.asarray(step)
+    )
     return out
 
 
@@ -60,10 +61,17 @@ def chunk_record(trainer: Trainer, logs: dict, chunk: int, seconds: float) -> di
     }
 
 
-def run(config: TrainConfig, out_dir, *, resume: bool = False, force: bool = False,
-        checkpoint_every: int = 5, progress: bool = True,
-        on_record: Callable[[dict], None] | None = None,
-        stop_after: int | None = None) -> tuple[TrainState, list[dict]]:
+def run(
+    config: TrainConfig,
+    out_dir,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    checkpoint_every: int = 5,
+    progress: bool = True,
+    on_record: Callable[[dict], None] | None = None,
+    stop_after: int | None = None,
+) -> tuple[TrainState, list[dict]]:
     """Train ``config`` into ``out_dir`` (see ``jaxogn.rundir`` for the layout).
 
     Args:
@@ -88,8 +96,14 @@ def run(config: TrainConfig, out_dir, *, resume: bool = False, force: bool = Fal
             start = latest
         rundir.truncate_after(start)
     end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
-    bar = tqdm(total=config.total_steps, initial=start * config.chunk_steps, unit="step",
-               disable=not progress, dynamic_ncols=True, desc=config.method)
+    bar = tqdm(
+        total=config.total_steps,
+        initial=start * config.chunk_steps,
+        unit="step",
+        disable=not progress,
+        dynamic_ncols=True,
+        desc=config.method,
+    )
     records = []
 
     def emit(record):
@@ -110,17 +124,21 @@ def run(config: TrainConfig, out_dir, *, resume: bool = False, force: bool = Fal
             record = chunk_record(trainer, logs, chunk, time.perf_counter() - t0)
             emit(record)
             bar.update(config.chunk_steps)
-            bar.set_postfix(steps_s=f"{record['steps_per_s']:.0f}",
-                            ret=f"{np.mean(record['episode_return']):.1f}")
+            bar.set_postfix(
+                steps_s=f"{record['steps_per_s']:.0f}",
+                ret=f"{np.mean(record['episode_return']):.1f}",
+            )
             step = chunk * config.chunk_steps
             if chunk in config.eval_chunks:
                 results = evaluate(state)
                 rundir.save_eval(step, eval_arrays(trainer, results, step))
                 record = eval_record(trainer, results, chunk, step)
                 emit(record)
-                bar.write(f"[{config.method}] step {step}: SR {np.mean(record['sr']):.2f} "
-                          f"SPL {np.mean(record['spl']):.2f} DTS {np.mean(record['dts']):.3f} "
-                          f"return {np.mean(record['return']):.1f}")
+                bar.write(
+                    f"[{config.method}] step {step}: SR {np.mean(record['sr']):.2f} "
+                    f"SPL {np.mean(record['spl']):.2f} DTS {np.mean(record['dts']):.3f} "
+                    f"return {np.mean(record['return']):.1f}"
+                )
             if chunk % checkpoint_every == 0 or chunk == end:
                 rundir.save_checkpoint(chunk, state)
     finally:
@@ -135,8 +153,7 @@ def restore(run_dir, chunk: int | None = None) -> tuple[Trainer, TrainState, int
 
     path = Path(run_dir)
     saved = json.loads((path / "config.json").read_text())
-    config = TrainConfig.from_dict({k: v for k, v in saved.items()
-                                    if k in TrainConfig().to_dict()})
+    config = TrainConfig.from_dict({k: v for k, v in saved.items() if k in TrainConfig().to_dict()})
     trainer = make_train(config)
     rundir = RunDir(path, config, resume=True, writer=False)
     chunk = rundir.latest_chunk() if chunk is None else chunk
