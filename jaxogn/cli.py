@@ -208,10 +208,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=_positive_int, default=None)
     p.add_argument("--out", default=None, help="write the per-episode arrays to this .npz")
     p.set_defaults(func=cmd_eval)
+
+    for name, _, help_text in DELEGATED:  # parsed by their own modules (see main)
+        sub.add_parser(name, help=help_text)
     return parser
 
 
+#: Subcommands with their own argument parsers: (name, module with main(argv), help).
+DELEGATED = (
+    ("grid", "jaxogn.grid", "train and evaluate every configuration of the paper, then report"),
+    ("report", "jaxogn.report", "statistics, figures and report.md from run directories"),
+    ("cost", "jaxogn.cost", "complexity table (params and MACs) of every method"),
+    ("render", "jaxogn.render", "replay an evaluated flight through MuJoCo's renderer"),
+    ("bench", "benchmarks.__main__", "the benchmark suite (run from a repository checkout)"),
+)
+
+
+def _delegated_main(module: str):
+    import importlib
+
+    try:
+        return importlib.import_module(module).main
+    except ModuleNotFoundError as e:
+        if module.startswith("benchmarks"):
+            raise UsageError(
+                "jaxogn bench needs the repository's benchmarks/ folder: run it "
+                "from a checkout of jaxogn (or python -m benchmarks)"
+            ) from e
+        raise
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    delegated = {name: module for name, module, _ in DELEGATED}
+    if argv and argv[0] in delegated:
+        try:
+            return _delegated_main(delegated[argv[0]])(argv[1:])
+        except UsageError as e:
+            print(f"jaxogn {argv[0]}: error: {e}", file=sys.stderr)
+            return EXIT_USAGE
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -135,7 +135,11 @@ def load_run(path: Path) -> Run:
             f"{path}: config.json says {seeds} seeds, the evaluations hold {shape[0]}"
         )
     order = np.argsort(steps)
-    cost = _read_json(path / "cost.json") if (path / "cost.json").exists() else None
+    cost = (
+        _read_json(path / "cost.json")
+        if (path / "cost.json").exists()
+        else _cost_from_config(config)
+    )
     if cost is not None and not all(k in cost for k in COST_KEYS):
         raise ReportError(f"{path / 'cost.json'} must hold {', '.join(COST_KEYS)}")
     return Run(
@@ -331,6 +335,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 # ---- loading ------------------------------------------------------------------------------
 
 
+def _cost_from_config(config: dict) -> dict | None:
+    """The complexity row of a run written by the train loop (None for other layouts)."""
+    from jaxogn.config import TrainConfig
+    from jaxogn.cost import complexity
+
+    fields = TrainConfig.__dataclass_fields__
+    try:
+        return complexity(TrainConfig.from_dict({k: v for k, v in config.items() if k in fields}))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def _read_json(path: Path):
     try:
         return json.loads(path.read_text())
@@ -430,11 +446,19 @@ def _scores_section(ctx: _Context, norm: stats.Normalisation, normaliser: str) -
             f"**No {normaliser} run is present:** scores are normalised by the maximum "
             f"per-(seed, target) mean return over *all* runs, {norm.normaliser:.3f}."
         )
-    else:
+    elif norm.offset == 0.0:
         ctx.md.text(
             f"Scores: per (seed, target) mean return over the trials, divided by "
             f"{norm.normaliser:.3f}, the maximum reached by {norm.reference} at any "
             f"checkpoint. Runs are seeds, tasks are the {tasks} targets."
+        )
+    else:
+        ctx.md.text(
+            f"Scores: the maximum mean return of {norm.reference} ({norm.normaliser:.3f}) "
+            f"is not positive, so dividing by it (the paper's normalisation) would flip "
+            f"the order; scores are min-max scaled instead, (R - {norm.offset:.3f}) / "
+            f"({norm.normaliser:.3f} - {norm.offset:.3f}), with {norm.offset:.3f} the "
+            f"minimum over all runs. Runs are seeds, tasks are the {tasks} targets."
         )
     rows = []
     for m, r in ctx.runs.items():

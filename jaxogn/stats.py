@@ -44,19 +44,28 @@ class Normalisation:
     """Normalised scores and how they were obtained.
 
     Attributes:
-        scores: method -> mean return / normaliser, same shapes as the input.
-        normaliser: the divisor (a return).
+        scores: method -> ``(mean return - offset) / (normaliser - offset)``, same
+            shapes as the input.
+        normaliser: the reference maximum (a return).
         reference: the method whose maximum gave the normaliser, or None when the
             reference method was absent and the maximum over all methods was used.
+        offset: 0 (the paper's division by the maximum) or, when the maximum is not
+            positive, the minimum mean return over all methods (min-max scaling).
     """
 
     scores: dict[str, np.ndarray]
     normaliser: float
     reference: str | None
+    offset: float = 0.0
 
 
 def normalise(mean_returns: Mapping[str, np.ndarray], reference: str = "TD3") -> Normalisation:
     """Divide mean returns by the maximum mean return reached by ``reference``.
+
+    That is the paper's normalisation; it needs a positive maximum. When the maximum
+    is not positive (an untrained or short run: every return is a sum of penalties),
+    the scores are min-max scaled instead, ``(R - R_min) / (R_max - R_min)`` with
+    ``R_min`` the minimum over all methods, so that higher still means better.
 
     Args:
         mean_returns: method -> per (seed, target[, checkpoint]) mean return over
@@ -68,11 +77,18 @@ def normalise(mean_returns: Mapping[str, np.ndarray], reference: str = "TD3") ->
     found = reference in returns
     pool = [returns[reference]] if found else list(returns.values())
     normaliser = float(max(np.max(r) for r in pool))
-    if normaliser <= 0:
+    offset = 0.0 if normaliser > 0 else float(min(np.min(r) for r in returns.values()))
+    if normaliser <= offset:
         source = f"method {reference!r}" if found else "all methods"
-        raise ValueError(f"cannot normalise: the maximum mean return of {source} is {normaliser}")
+        raise ValueError(
+            f"cannot normalise: the maximum mean return of {source} "
+            f"({normaliser}) is not above the minimum of all runs ({offset})"
+        )
     return Normalisation(
-        {m: r / normaliser for m, r in returns.items()}, normaliser, reference if found else None
+        {m: (r - offset) / (normaliser - offset) for m, r in returns.items()},
+        normaliser,
+        reference if found else None,
+        offset,
     )
 
 

@@ -10,6 +10,7 @@ from PIL import Image
 
 from jaxogn import report
 from jaxogn.config import make_config
+from jaxogn.cost import complexity
 from jaxogn.task import PAPER_REAL_WORLD_TARGETS, target_grid
 
 SEEDS, TRIALS, T = 2, 2, 5
@@ -181,7 +182,13 @@ def test_tables_have_expected_rows_and_columns(built):
         assert fractions[1] + fractions[3] == pytest.approx(1.0)
     header, rows = read_csv(out / "tables" / "complexity.csv")
     assert header == ["method", *report.COST_KEYS]
-    assert rows == [["TD3", "777412", "773200", "258905", "257500"]]
+    by_method = {r[0]: r[1:] for r in rows}
+    assert by_method.pop("TD3") == ["777412", "773200", "258905", "257500"]  # its cost.json
+    configs = {"TD3/TC": ("td3", "none", "tc"), "TD3-AmelPredSto": ("td3", "amelpred-sto", "ts")}
+    assert set(by_method) == set(configs)
+    for method, (algo, rep, obs) in configs.items():  # no cost.json: counted from config
+        cfg = make_config(algo, rep, "smoke", observation=obs, num_seeds=SEEDS)
+        assert by_method[method] == [str(v) for k, v in complexity(cfg).items() if k != "method"]
 
 
 def test_scores_are_returns_over_the_td3_maximum(built):
@@ -261,7 +268,8 @@ def test_main_without_td3_falls_back_and_names_pairs(tmp_path, capsys):
     assert [p.name for p in (out / "figures").glob("trajectories_*.png")] == [
         f"trajectories_target{k:02d}.png"
     ]
-    assert not (out / "tables" / "complexity.csv").exists()
+    _, rows = read_csv(out / "tables" / "complexity.csv")  # counted from config.json
+    assert sorted(r[0] for r in rows) == ["SAC", "SAC-AmelPredDet"]
 
 
 def test_main_missing_directory_exits_2_with_one_line(tmp_path, capsys):

@@ -148,6 +148,14 @@ def test_normalise_by_reference_maximum():
     assert by_sac.normaliser == 8.0 and by_sac.reference == "SAC"
 
 
+def test_normalise_min_max_when_the_reference_maximum_is_not_positive():
+    returns = {"TD3": np.array([[-4.0, -2.0]]), "SAC": np.array([[-10.0, -1.0]])}
+    norm = stats.normalise(returns)
+    assert (norm.normaliser, norm.offset) == (-2.0, -10.0)
+    np.testing.assert_allclose(norm.scores["TD3"], [[6.0 / 8.0, 1.0]])
+    np.testing.assert_allclose(norm.scores["SAC"], [[0.0, 9.0 / 8.0]])
+
+
 def test_normalise_falls_back_to_all_methods():
     norm = stats.normalise({"SAC": np.array([[3.0, 6.0]]), "DQN": np.array([[1.0, 2.0]])})
     assert norm.reference is None and norm.normaliser == 6.0
@@ -165,7 +173,7 @@ def test_normalise_falls_back_to_all_methods():
         (lambda: stats.iqm_curves({"A": KNOWN}), "3-D"),
         (lambda: stats.performance_profiles({"A": KNOWN}, []), "taus"),
         (lambda: stats.probability_of_improvement({"A": KNOWN}, [("A", "B")]), "'B'"),
-        (lambda: stats.normalise({"A": -KNOWN}, "A"), "cannot normalise"),
+        (lambda: stats.normalise({"A": -np.ones((2, 2))}, "A"), "cannot normalise"),
     ],
 )
 def test_bad_input_raises_value_error(call, match):

@@ -1,0 +1,78 @@
+"""A smoke grid end to end: two configurations trained, evaluated and reported."""
+
+import csv
+import re
+
+import pytest
+from PIL import Image
+
+from jaxogn import grid
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def test_paper_grid_has_the_papers_fifteen_configurations():
+    names = [c.method for c in grid.grid_configs("smoke")]
+    assert names == [
+        "DQN",
+        "DQN-AmelPredDet",
+        "DQN-AmelPredSto",
+        "TD3",
+        "TD3-AmelPredDet",
+        "TD3-AmelPredSto",
+        "SAC",
+        "SAC-AmelPredDet",
+        "SAC-AmelPredSto",
+        "DQN/TC",
+        "TD3/TC",
+        "SAC/TC",
+        "TD3-SPR",
+        "SAC-SPR",
+        "TD3-Ni",
+    ]
+
+
+def test_unknown_method_is_a_one_line_error(capsys, tmp_path):
+    assert grid.main(["--preset", "smoke", "--only", "td4", "--out", str(tmp_path)]) == 2
+    assert "unknown grid method" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_smoke_grid_end_to_end(tmp_path, capsys):
+    out = tmp_path / "grid"
+    argv = [
+        "--preset",
+        "smoke",
+        "--only",
+        "td3,td3-amelpredsto",
+        "--out",
+        str(out),
+        "--reps",
+        "50",
+        "--no-progress",
+        "--seeds",
+        "2",
+    ]
+    assert grid.main(argv) == 0
+    report = out / "report" / "report.md"
+    text = report.read_text()
+    links = re.findall(r"\]\(([^)]+)\)", text)
+    pngs = [x for x in links if x.endswith(".png")]
+    csvs = [x for x in links if x.endswith(".csv")]
+    assert len(pngs) >= 6 and len(csvs) >= 5
+    for link in links:
+        assert (out / "report" / link).exists(), link
+    for link in pngs:
+        path = out / "report" / link
+        assert path.read_bytes()[:8] == PNG
+        with Image.open(path) as im:
+            assert im.size[0] > 100 and im.size[1] > 100
+    for name in ("aggregates.csv", "navigation.csv", "complexity.csv", "metrics.csv"):
+        with open(out / "report" / "tables" / name, newline="") as f:
+            rows = list(csv.reader(f))[1:]
+        assert {"TD3", "TD3-AmelPredSto"} <= {r[0] for r in rows}, name
+    # a second call without --resume refuses; with --resume it skips both runs
+    assert grid.main(argv) == 2
+    capsys.readouterr()
+    assert grid.main([*argv, "--resume"]) == 0
+    assert capsys.readouterr().out.count("finished, skipped") == 2
