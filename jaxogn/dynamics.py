@@ -10,6 +10,7 @@ counter-clockwise seen from above.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from flax import struct
 
@@ -98,9 +99,10 @@ def quat_integrate(q: jnp.ndarray, omega: jnp.ndarray, dt) -> jnp.ndarray:
     """Rotate ``q`` by the body rate ``omega`` (rad/s) for ``dt`` s (exponential map).
 
     ``q <- q * exp(omega dt / 2)``, renormalised. Gradient-safe at ``omega = 0``.
+    Written with explicit components (no reductions) so that XLA fuses it.
     """
     half = 0.5 * dt * omega
-    sq = jnp.sum(half * half)
+    sq = half[0] * half[0] + half[1] * half[1] + half[2] * half[2]
     safe = jnp.where(sq > 1e-12, sq, 1.0)
     norm = jnp.sqrt(safe)
     # sin(n)/n with its Taylor series near zero (double-where keeps grads finite).
@@ -108,12 +110,25 @@ def quat_integrate(q: jnp.ndarray, omega: jnp.ndarray, dt) -> jnp.ndarray:
     cos = jnp.where(sq > 1e-12, jnp.cos(norm), 1.0 - sq / 2.0)
     dq = jnp.concatenate([cos[None], sinc * half])
     out = quat_mul(q, dq)
-    return out / jnp.linalg.norm(out)
+    return out * jax.lax.rsqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
 
 
-def drag_force(params: VehicleParams, rot: jnp.ndarray, vel: jnp.ndarray) -> jnp.ndarray:
+def rotate(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
+    """Body-to-world rotation of ``v`` (3,) by the unit quaternion ``q``:
+    ``v + 2 w (u x v) + 2 u x (u x v)`` with ``q = (w, u)`` (elementwise only)."""
+    u = q[1:]
+    t = 2.0 * jnp.cross(u, v)
+    return v + q[0] * t + jnp.cross(u, t)
+
+
+def rotate_inverse(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
+    """World-to-body rotation of ``v`` (3,) (the conjugate rotation)."""
+    return rotate(q * jnp.array([1.0, -1.0, -1.0, -1.0]), v)
+
+
+def drag_force(params: VehicleParams, quat: jnp.ndarray, vel: jnp.ndarray) -> jnp.ndarray:
     """World-frame linear drag, N, (3,): ``R diag(drag) R^T v``."""
-    return rot @ (jnp.asarray(params.drag) * (rot.T @ vel))
+    return rotate(quat, jnp.asarray(params.drag) * rotate_inverse(quat, vel))
 
 
 def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray):
@@ -123,10 +138,11 @@ def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray):
         (linear acceleration, world frame, m/s^2 (3,);
          angular acceleration, body frame, rad/s^2 (3,)).
     """
-    rot = quat_to_rotmat(body.quat)
     force_b, torque_b = body_wrench(params, thrust)
     gravity = jnp.array([0.0, 0.0, -1.0]) * params.gravity
-    lin = (rot @ force_b + drag_force(params, rot, body.vel)) / params.mass + gravity
+    lin = (
+        rotate(body.quat, force_b) + drag_force(params, body.quat, body.vel)
+    ) / params.mass + gravity
     inertia = jnp.asarray(params.inertia)
     gyro = jnp.cross(body.omega, inertia * body.omega)
     ang = (torque_b - gyro) / inertia

@@ -61,6 +61,8 @@ class EnvParams:
             (default) unrolls on accelerators, where XLA then fuses them into few
             kernels, and loops on the CPU, where the loop compiles ~5x faster and
             runs ~2.5x faster (measured on a 2-core CPU, 1 024 envs).
+        unroll_periods: also unroll the ``k_max`` control periods of an agent step
+            (static; straight-line code for the whole step, no while loop).
     """
 
     vehicle: VehicleParams = VehicleParams()
@@ -74,6 +76,7 @@ class EnvParams:
     observation: str = struct.field(pytree_node=False, default="ts")
     action_type: str = struct.field(pytree_node=False, default="continuous")
     unroll: bool | None = struct.field(pytree_node=False, default=None)
+    unroll_periods: bool = struct.field(pytree_node=False, default=False)
 
     def __post_init__(self):
         require_positive("EnvParams.dt", self.dt)
@@ -168,16 +171,17 @@ def control_period(params: EnvParams, sim: SimState, command) -> SimState:
 
 def hold_action(params: EnvParams, sim: SimState, command, k) -> SimState:
     """Hold ``command`` for ``k`` control periods (``k_max`` run, the rest masked)."""
+    unroll = params.k_max if params.unroll_periods else 1
     if params.k_min == params.k_max:
         return jax.lax.fori_loop(
-            0, params.k_max, lambda _, s: control_period(params, s, command), sim
+            0, params.k_max, lambda _, s: control_period(params, s, command), sim, unroll=unroll
         )
 
     def period(s, j):
         new = control_period(params, s, command)
         return jax.tree.map(lambda n, o: jnp.where(j < k, n, o), new, s), None
 
-    sim, _ = jax.lax.scan(period, sim, jnp.arange(params.k_max))
+    sim, _ = jax.lax.scan(period, sim, jnp.arange(params.k_max), unroll=unroll)
     return sim
 
 

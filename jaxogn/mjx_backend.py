@@ -48,7 +48,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from jaxogn.dynamics import RigidBody, drag_force, quat_to_rotmat
+from jaxogn.dynamics import RigidBody, drag_force
 from jaxogn.validation import concrete
 from jaxogn.vehicle import MOTOR_SPIN, VehicleParams, motor_positions
 
@@ -192,7 +192,7 @@ def mjx_step(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, dt) ->
     """
     model = vehicle_model(params, dt)
     _, data = _template()
-    drag = drag_force(params, quat_to_rotmat(body.quat), body.vel)
+    drag = drag_force(params, body.quat, body.vel)
     data = data.replace(
         qpos=jnp.concatenate([body.pos, body.quat]),
         qvel=jnp.concatenate([body.vel, body.omega]),

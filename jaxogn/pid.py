@@ -191,7 +191,8 @@ def mix(thrust, roll, pitch, yaw) -> jnp.ndarray:
     motors = jnp.stack(
         [thrust - r + p + yaw, thrust - r - p - yaw, thrust + r - p + yaw, thrust + r + p - yaw]
     )
-    motors = motors - jnp.maximum(jnp.max(motors) - PWM_MAX, 0.0)
+    peak = jnp.maximum(jnp.maximum(motors[0], motors[1]), jnp.maximum(motors[2], motors[3]))
+    motors = motors - jnp.maximum(peak - PWM_MAX, 0.0)
     return jnp.clip(motors, 0.0, PWM_MAX)
 
 

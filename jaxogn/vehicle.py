@@ -85,14 +85,22 @@ def motor_lag(params: VehicleParams, thrust: jnp.ndarray, command: jnp.ndarray, 
 
 
 def body_wrench(params: VehicleParams, thrust: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """Total body-frame force (N) and torque (N m) of the four motor thrusts (4,)."""
-    pos = motor_positions(params)
-    force = jnp.stack([0.0 * thrust[0], 0.0 * thrust[0], jnp.sum(thrust)])
+    """Total body-frame force (N) and torque (N m) of the four motor thrusts (4,).
+
+    Written with explicit motor terms (no reductions) so that XLA fuses it into the
+    physics step.
+    """
+    lever = params.arm / jnp.sqrt(2.0)
+    f1, f2, f3, f4 = thrust[0], thrust[1], thrust[2], thrust[3]
+    zero = 0.0 * f1
+    force = jnp.stack([zero, zero, f1 + f2 + f3 + f4])
+    # M1 (+,-), M2 (-,-), M3 (-,+), M4 (+,+); torque = r x (0, 0, f) = (y f, -x f, 0);
+    # differences are paired so that balanced thrusts cancel exactly in float32.
     torque = jnp.stack(
         [
-            jnp.sum(pos[:, 1] * thrust),
-            -jnp.sum(pos[:, 0] * thrust),
-            params.yaw_coeff * jnp.sum(jnp.asarray(MOTOR_SPIN) * thrust),
+            lever * ((f3 - f2) + (f4 - f1)),
+            -lever * ((f1 - f2) + (f4 - f3)),
+            params.yaw_coeff * ((f1 - f2) + (f3 - f4)),
         ]
     )
     return force, torque

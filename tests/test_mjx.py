@@ -19,7 +19,6 @@ from jaxogn.dynamics import (
     drag_force,
     euler_to_quat,
     quat_to_euler,
-    quat_to_rotmat,
 )
 from jaxogn.mjx_backend import crazyflie_mjcf, mjx, mjx_step, shipped_mjcf, vehicle_model
 from jaxogn.vehicle import VehicleParams
@@ -88,7 +87,7 @@ def test_params_written_into_the_template_equal_a_model_compiled_from_them():
             qvel=jnp.concatenate([body.vel, body.omega]),
             ctrl=thrust,
         )
-        drag = drag_force(params, quat_to_rotmat(body.quat), body.vel)
+        drag = drag_force(params, body.quat, body.vel)
         data = mjx.step(compiled, data.replace(xfrc_applied=data.xfrc_applied.at[1, :3].set(drag)))
         return data.qpos, data.qvel
 

@@ -127,12 +127,12 @@ def test_euler_quaternion_round_trip_and_rotation_matrix():
 def test_drag_is_body_frame_diagonal_rotated_to_world():
     # Rolled 90 deg: body y points up, body z points to world -y.
     vehicle = VehicleParams()
-    rot = quat_to_rotmat(euler_to_quat(np.pi / 2, 0.0, 0.0))
+    quat = euler_to_quat(np.pi / 2, 0.0, 0.0)
     np.testing.assert_allclose(
-        drag_force(vehicle, rot, jnp.array([0.0, 0.0, 1.0])), [0, 0, -0.0147], atol=1e-7
+        drag_force(vehicle, quat, jnp.array([0.0, 0.0, 1.0])), [0, 0, -0.0147], atol=1e-7
     )
     np.testing.assert_allclose(
-        drag_force(vehicle, rot, jnp.array([0.0, 1.0, 0.0])), [0, -0.0128, 0], atol=1e-7
+        drag_force(vehicle, quat, jnp.array([0.0, 1.0, 0.0])), [0, -0.0128, 0], atol=1e-7
     )
 
 
