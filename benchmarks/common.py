@@ -7,13 +7,14 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import json
+import math
 import os
 import platform
 import statistics
 import subprocess
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,7 @@ def machine_info() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "jax": jax.__version__,
+        "compilation_cache": jax.config.jax_compilation_cache_dir,
     }
 
 
@@ -73,11 +75,20 @@ def time_jitted(fn: Callable, *args, repeats: int = 3, warmup: int = 1) -> tuple
     Returns:
         (the timing, the output of the last call).
     """
+    compiled, compile_s = compile_aot(jax.jit(fn), *args)
+    timing, out = time_calls(compiled, *args, repeats=repeats, warmup=warmup)
+    return Timing(compile_s, timing.median_s, timing.min_s, timing.times_s), out
+
+
+def time_calls(compiled: Callable, *args, repeats: int = 3, warmup: int = 1) -> tuple[Timing, Any]:
+    """``warmup`` untimed calls of an already compiled ``compiled(*args)``, then
+    ``repeats`` timed ones, each ended by ``jax.block_until_ready`` (``compile_s`` = 0).
+
+    Returns:
+        (the timing, the output of the last call).
+    """
     if repeats < 1 or warmup < 0:
         raise ValueError(f"need repeats >= 1 and warmup >= 0, got {repeats}, {warmup}")
-    start = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
-    compile_s = time.perf_counter() - start
     out = None
     for _ in range(warmup):
         out = jax.block_until_ready(compiled(*args))
@@ -86,8 +97,70 @@ def time_jitted(fn: Callable, *args, repeats: int = 3, warmup: int = 1) -> tuple
         start = time.perf_counter()
         out = jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - start)
-    timing = Timing(compile_s, statistics.median(times), min(times), tuple(times))
-    return timing, out
+    return Timing(0.0, statistics.median(times), min(times), tuple(times)), out
+
+
+def compile_aot(jitted: Callable, *args) -> tuple[Any, float]:
+    """``jitted.lower(*args).compile()`` and its wall time, s."""
+    start = time.perf_counter()
+    compiled = jitted.lower(*args).compile()
+    return compiled, time.perf_counter() - start
+
+
+def time_threaded(
+    compiled: Callable, state, repeats: int, warmup: int = 1
+) -> tuple[Timing, Any, list]:
+    """Time ``state, out = compiled(state)`` calls that consume their input (donated
+    buffers): ``warmup`` untimed calls, then ``repeats`` timed ones, each ended by
+    ``jax.block_until_ready``. ``compile_s`` of the result is 0 (compile apart).
+
+    Returns:
+        (the timing, the last state, the outputs of the timed calls on the host).
+    """
+    if repeats < 1 or warmup < 0:
+        raise ValueError(f"need repeats >= 1 and warmup >= 0, got {repeats}, {warmup}")
+    for _ in range(warmup):
+        state, _ = jax.block_until_ready(compiled(state))
+    times, outs = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        state, out = jax.block_until_ready(compiled(state))
+        times.append(time.perf_counter() - start)
+        outs.append(jax.device_get(out))
+    return Timing(0.0, statistics.median(times), min(times), tuple(times)), state, outs
+
+
+@dataclass
+class Budget:
+    """A wall-clock allowance (``time.perf_counter`` deadline, s) for adaptive runs, and
+    the benchmark points it turned away (``skipped``, one line each)."""
+
+    deadline: float = math.inf
+    skipped: list[str] = field(default_factory=list)
+
+    @staticmethod
+    def of(seconds: float | None) -> Budget:
+        """A budget of ``seconds`` from now (None: unlimited)."""
+        return Budget() if seconds is None else Budget(time.perf_counter() + seconds)
+
+    def left(self) -> float:
+        """Seconds left (negative once past the deadline)."""
+        return self.deadline - time.perf_counter()
+
+    def share(self, seconds: float) -> Budget:
+        """A sub-budget of at most ``seconds`` from now, within this one's deadline."""
+        return Budget(min(self.deadline, time.perf_counter() + seconds))
+
+    def allows(self, what: str, predicted_s: float) -> bool:
+        """Whether ``what``, predicted to take ``predicted_s`` s, fits in what is left;
+        records the skip when it does not."""
+        left = self.left()
+        if predicted_s <= left:
+            return True
+        self.skipped.append(
+            f"{what}: skipped, predicted {predicted_s:.0f} s > {max(left, 0.0):.0f} s left"
+        )
+        return False
 
 
 def markdown_table(rows: Sequence[dict], columns: Sequence[tuple[str, str, str]]) -> str:
@@ -100,6 +173,12 @@ def markdown_table(rows: Sequence[dict], columns: Sequence[tuple[str, str, str]]
         cells = [format(row[key], spec) if key in row else "" for key, _, spec in columns]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def with_notes(tables: Sequence[str], notes: Sequence[str]) -> str:
+    """Markdown ``tables`` (empty ones dropped), then ``notes`` as a bullet list."""
+    bullets = "\n".join(f"- {note}" for note in notes)
+    return "\n\n".join([t for t in tables if t] + ([bullets] if bullets else []))
 
 
 def write_json(path: str | os.PathLike | None, payload: dict) -> None:

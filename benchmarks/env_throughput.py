@@ -20,12 +20,14 @@ import jax
 import jax.numpy as jnp
 
 from benchmarks.common import (
+    Budget,
     base_parser,
     int_list,
     machine_info,
     markdown_table,
     str_list,
     time_jitted,
+    with_notes,
     write_json,
 )
 from jaxogn import wrappers
@@ -89,9 +91,13 @@ def measure(backend: str, num_envs: int, steps: int, repeats: int, unroll) -> di
     }
 
 
-def run_backend(backend: str, sizes, steps: int, repeats: int, max_seconds: float, unroll):
+def run_backend(
+    backend: str, sizes, steps: int, repeats: int, max_seconds: float, unroll, budget=None
+):
     """Every size in increasing order, stopping before a point predicted (linearly from the
-    last one) to take longer than ``max_seconds`` per call or when memory runs out."""
+    last one) to take longer than ``max_seconds`` per call, or (with a ``Budget``) to
+    overrun it with its compile and calls, or when memory runs out."""
+    budget = budget or Budget()
     rows, notes = [], []
     for i, num_envs in enumerate(sorted(sizes)):
         if rows:
@@ -104,6 +110,9 @@ def run_backend(backend: str, sizes, steps: int, repeats: int, max_seconds: floa
                     f"per call > --max-seconds {max_seconds:g})"
                 )
                 break
+        cost = last["compile_s"] + (repeats + 1) * predicted if rows else 0.0
+        if not budget.allows(f"env {backend} x {num_envs:,} envs", cost):
+            break
         try:
             row = measure(backend, num_envs, steps, repeats, unroll)
         except jax.errors.JaxRuntimeError as err:
@@ -114,6 +123,44 @@ def run_backend(backend: str, sizes, steps: int, repeats: int, max_seconds: floa
         rows.append(row)
         print(markdown_table([row], COLUMNS).splitlines()[-1], flush=True)
     return rows, notes
+
+
+def run(backends, sizes, steps: int, repeats: int, max_seconds: float, unroll, budget=None):
+    """Every backend in turn (see ``run_backend``); returns the JSON payload."""
+    budget = budget or Budget()
+    info = machine_info()
+    print(f"# env throughput on {info['device']} ({info['cpu']}), jax {info['jax']}")
+    print(markdown_table([], COLUMNS))
+    rows, notes = [], []
+    for backend in backends:
+        backend_rows, backend_notes = run_backend(
+            backend, sizes, steps, repeats, max_seconds, unroll, budget
+        )
+        rows += backend_rows
+        notes += backend_notes
+    notes = budget.skipped + notes
+    for note in notes:
+        print(f"note: {note}")
+    return {
+        "benchmark": "env_throughput",
+        "machine": info,
+        "config": {
+            "backend": list(backends),
+            "sizes": list(sizes),
+            "steps": steps,
+            "repeats": repeats,
+            "max_seconds": max_seconds,
+            "unroll": unroll,
+        },
+        "results": rows,
+        "notes": notes,
+    }
+
+
+def table(payload: dict) -> str:
+    """The markdown table of a payload, with its notes."""
+    rows = payload["results"]
+    return with_notes([markdown_table(rows, COLUMNS) if rows else ""], payload["notes"])
 
 
 def main(argv=None) -> dict:
@@ -142,26 +189,7 @@ def main(argv=None) -> dict:
     if args.steps < 1 or args.repeats < 1:
         parser.error("--steps and --repeats must be >= 1")
     unroll = {"auto": None, "true": True, "false": False}[args.unroll]
-
-    info = machine_info()
-    print(f"# env throughput on {info['device']} ({info['cpu']}), jax {info['jax']}")
-    print(markdown_table([], COLUMNS))
-    rows, notes = [], []
-    for backend in args.backend:
-        backend_rows, backend_notes = run_backend(
-            backend, args.sizes, args.steps, args.repeats, args.max_seconds, unroll
-        )
-        rows += backend_rows
-        notes += backend_notes
-    for note in notes:
-        print(f"note: {note}")
-    payload = {
-        "benchmark": "env_throughput",
-        "machine": info,
-        "config": {k: v for k, v in vars(args).items() if k != "out"},
-        "results": rows,
-        "notes": notes,
-    }
+    payload = run(args.backend, args.sizes, args.steps, args.repeats, args.max_seconds, unroll)
     write_json(args.out, payload)
     return payload
 
