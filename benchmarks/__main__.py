@@ -24,6 +24,8 @@ import time
 import traceback
 from pathlib import Path
 
+import jax
+
 from benchmarks import env_throughput, eval_throughput, peers, policy_latency, train_throughput
 from benchmarks.common import Budget, machine_info, str_list, write_json
 
@@ -59,7 +61,8 @@ PROTOCOL_METHODS = [("td3", "amelpred-sto"), ("td3", "none")]
 
 
 def plan(quick: bool, device: bool, protocol_steps: int | None) -> dict[str, dict]:
-    """Settings of every stage for the mode (see the module docstring)."""
+    """Settings of every stage for the mode (see the module docstring); protocol steps
+    None: 400 when quick, fitted to the time left in the device suite, else 450 000."""
     iterations = train_throughput.DEFAULT_ITERATIONS[quick] if not device or quick else 200
     if quick:
         return {
@@ -76,7 +79,11 @@ def plan(quick: bool, device: bool, protocol_steps: int | None) -> dict[str, dic
                 "cf_sizes": [1, 64],
                 "cf_steps": 100,
             },
-            "protocol": {"methods": [("td3", "amelpred-sto")], "seeds": 1, "steps": 400},
+            "protocol": {
+                "methods": [("td3", "amelpred-sto")],
+                "seeds": 1,
+                "steps": protocol_steps or 400,
+            },
             "iterations": iterations,
         }
     sizes = [1, 1024, 16 * 1024, 256 * 1024, 1024 * 1024]
@@ -95,7 +102,11 @@ def plan(quick: bool, device: bool, protocol_steps: int | None) -> dict[str, dic
         "eval": {"methods": PROTOCOL_METHODS, "seeds": [1, 5], "repeats": 3},
         "latency": {"methods": LATENCY_METHODS, "calls": 2_000 if device else 5_000},
         "peers": {"repeats": 3, **peer},
-        "protocol": {"methods": PROTOCOL_METHODS, "seeds": 5, "steps": protocol_steps},
+        "protocol": {
+            "methods": PROTOCOL_METHODS,
+            "seeds": 5,
+            "steps": protocol_steps or (None if device else train_throughput.PAPER_STEPS),
+        },
         "iterations": iterations,
     }
 
@@ -252,6 +263,12 @@ def parse_args(argv) -> argparse.Namespace:
     parser.add_argument("--budget-s", type=float, default=None, help="time budget of the run")
     parser.add_argument("--paper-protocol", action="store_true", help="plain mode: add it")
     parser.add_argument("--protocol-steps", type=int, default=None, help="steps per seed")
+    parser.add_argument(
+        "--jax-cache",
+        default=None,
+        help="persistent XLA compilation cache folder: a second run on the same machine "
+        "skips compiling (its compile times are then cache loads)",
+    )
     args = parser.parse_args(argv)
     if args.only is not None:
         unknown = sorted(set(args.only) - set(STAGES))
@@ -273,12 +290,11 @@ def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.jax_cache is not None:
+        jax.config.update("jax_compilation_cache_dir", args.jax_cache)
     device = args.device_suite
     budget_s = args.budget_s if args.budget_s is not None else (DEVICE_BUDGET_S if device else None)
-    protocol_steps = args.protocol_steps
-    if protocol_steps is None and not device:
-        protocol_steps = train_throughput.PAPER_STEPS
-    settings = plan(args.quick, device, protocol_steps)
+    settings = plan(args.quick, device, args.protocol_steps)
     if args.only is not None:
         stages = [s for s in STAGES if s in args.only]
     else:
