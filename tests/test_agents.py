@@ -261,3 +261,19 @@ def test_critic_loss_trains_the_encoder(algo, kind):
 
     grads = jax.grad(critic_loss_of_repr)(state.params["repr"])
     assert any(np.any(g != 0) for g in jax.tree.leaves(grads["encoder"]))
+
+
+def test_batched_orthogonal_init_draws_the_same_matrices_as_one_by_one():
+    import flax.linen as nn
+
+    from jaxogn.networks import orthogonal
+
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    batched = jax.jit(jax.vmap(lambda k: orthogonal(2.0)(k, (6, 4))))(keys)
+    single = jnp.stack([nn.initializers.orthogonal(2.0)(k, (6, 4)) for k in keys])
+    np.testing.assert_array_equal(batched, single)
+    np.testing.assert_allclose(
+        jnp.einsum("bij,bik->bjk", batched, batched),
+        4.0 * np.broadcast_to(np.eye(4), (3, 4, 4)),
+        atol=1e-5,
+    )

@@ -1,0 +1,194 @@
+"""Where the time of one training iteration goes, at the paper's shape (1 env per seed).
+
+Times, each as a jitted ``lax.scan`` of ``--iters`` steps (median of repeats, compile
+separate): the env step alone (5 envs, auto-reset, random actions) for the physics
+unrolling variants; one agent update alone (5 vmapped seeds, fixed batch); and a
+whole train chunk (act, env step, buffer add, update). Also counts the kernels XLA
+emits per loop iteration (fusions, library calls) from the optimised HLO, the
+number that bounds a launch-latency-bound loop.
+
+    python -m benchmarks.train_profile --iters 2000 --out profile.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks.common import machine_info, markdown_table, write_json
+from jaxogn import replay, wrappers
+from jaxogn.config import make_config
+from jaxogn.train import make_train
+
+KERNEL_OPS = re.compile(
+    r"=\s*\S+\s+(fusion|custom-call|dot|convolution|scatter|gather|"
+    r"sort|reduce|copy|dynamic-update-slice|dynamic-slice)\("
+)
+
+
+def count_kernels(hlo_text: str) -> dict[str, int]:
+    """Instructions that launch work, per computation kind, in optimised HLO text.
+
+    Counts the top-level instructions of the while-loop bodies (what runs every
+    iteration); fused computations' insides are not counted.
+    """
+    counts: dict[str, int] = {}
+    current = None
+    for line in hlo_text.splitlines():
+        head = re.match(r"^(%?\S+)\s.*\{\s*$", line.strip()) if not line.startswith(" ") else None
+        if head and ("body" in head.group(1) or "while" in head.group(1)):
+            current = head.group(1)
+        elif head:
+            current = None
+        elif current and (m := KERNEL_OPS.search(line)):
+            counts[m.group(1)] = counts.get(m.group(1), 0) + 1
+    return counts
+
+
+def timed(fn, *args, repeats: int = 3):
+    """(compile s, median run s, compiled) of ``jax.jit(fn)(*args)``."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        runs.append(time.perf_counter() - t0)
+    return compile_s, float(np.median(runs)), compiled
+
+
+def env_only(trainer, iters, seeds, unroll, unroll_periods):
+    params = trainer.env.replace(unroll=unroll, unroll_periods=unroll_periods)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    obs, state = jax.vmap(wrappers.reset, in_axes=(0, None))(keys, params)
+
+    def run(state, key):
+        def body(s, k):
+            ks = jax.random.split(k, 2 * seeds)
+            a = jax.vmap(lambda kk: jax.random.uniform(kk, (4,), minval=-1, maxval=1))(ks[:seeds])
+            _, s, r, *_ = jax.vmap(wrappers.step, in_axes=(0, 0, 0, None))(ks[seeds:], s, a, params)
+            return s, r
+
+        return jax.lax.scan(body, state, jax.random.split(key, iters))
+
+    return timed(run, state, jax.random.PRNGKey(1))
+
+
+def update_only(trainer, iters):
+    state = trainer.init()
+    seeds = state.seeds
+    batch = jax.vmap(lambda b, k: replay.sample(b, k, trainer.config.agent.batch_size))(
+        seeds.buffer, jax.random.split(jax.random.PRNGKey(2), trainer.config.num_seeds)
+    )
+
+    def run(agent, key):
+        def body(a, inputs):
+            u, k = inputs
+            a, m = jax.vmap(trainer.agent.update, in_axes=(0, 0, 0, None))(
+                a, batch, jax.random.split(k, trainer.config.num_seeds), u
+            )
+            return a, m["critic_loss"]
+
+        return jax.lax.scan(body, agent, (jnp.arange(iters), jax.random.split(key, iters)))
+
+    return timed(run, seeds.agent, jax.random.PRNGKey(3))
+
+
+def chunk(trainer, iters):
+    cfg = dataclasses.replace(
+        trainer.config,
+        chunk_steps=iters,
+        total_steps=iters * 2,
+        learning_starts=0,
+        eval_chunks=(2,),
+    )
+    t = make_train(cfg)
+    t = dataclasses.replace(t, env=trainer.env)
+    state = t.init()
+    return timed(t._chunk, state)
+
+
+def _row(part, variant, compile_s, us, kernels):
+    return {
+        "part": part,
+        "variant": variant,
+        "compile": compile_s,
+        "us": us,
+        "kernels": sum(kernels.values()),
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--iters", type=int, default=2000)
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--methods", default="td3:none,td3:amelpred-sto")
+    p.add_argument("--variants", default="loop,substeps,all")
+    p.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    rows, results = [], []
+    variants = {"loop": (False, False), "substeps": (True, False), "all": (True, True)}
+    base = make_train(make_config("td3", "none", "paper", num_seeds=args.seeds))
+    for name in args.variants.split(","):
+        c, run_s, compiled = env_only(base, args.iters, args.seeds, *variants[name])
+        per = run_s / args.iters * 1e6
+        kernels = count_kernels(compiled.as_text())
+        results.append(
+            {"part": "env", "variant": name, "compile_s": c, "us_per_iter": per, "kernels": kernels}
+        )
+        rows.append(_row("env step", name, c, per, kernels))
+    for method in args.methods.split(","):
+        algo, rep = method.split(":")
+        trainer = make_train(make_config(algo, rep, "paper", num_seeds=args.seeds))
+        c, run_s, compiled = update_only(trainer, args.iters)
+        per = run_s / args.iters * 1e6
+        kernels = count_kernels(compiled.as_text())
+        results.append(
+            {
+                "part": "update",
+                "method": method,
+                "compile_s": c,
+                "us_per_iter": per,
+                "kernels": kernels,
+            }
+        )
+        rows.append(_row("update", method, c, per, kernels))
+        c, run_s, compiled = chunk(trainer, args.iters)
+        per = run_s / args.iters * 1e6
+        kernels = count_kernels(compiled.as_text())
+        results.append(
+            {
+                "part": "chunk",
+                "method": method,
+                "compile_s": c,
+                "us_per_iter": per,
+                "kernels": kernels,
+                "paper_protocol_s": per * 1e-6 * 450_000,
+            }
+        )
+        rows.append(_row("chunk", method, c, per, kernels))
+    columns = [
+        ("part", "part", "s"),
+        ("variant", "variant", "s"),
+        ("compile", "compile s", ".1f"),
+        ("us", "us / iteration", ".1f"),
+        ("kernels", "loop-body kernels", "d"),
+    ]
+    print(markdown_table(rows, columns))
+    write_json(
+        args.out,
+        {"machine": machine_info(), "seeds": args.seeds, "iters": args.iters, "results": results},
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
