@@ -26,28 +26,47 @@ from jaxogn import replay, wrappers
 from jaxogn.config import make_config
 from jaxogn.train import make_train
 
-KERNEL_OPS = re.compile(
-    r"=\s*\S+\s+(fusion|custom-call|dot|convolution|scatter|gather|"
-    r"sort|reduce|copy|dynamic-update-slice|dynamic-slice)\("
+LAUNCHING_OPS = (
+    "fusion",
+    "custom-call",
+    "dot",
+    "convolution",
+    "scatter",
+    "gather",
+    "sort",
+    "reduce",
+    "copy",
+    "dynamic-update-slice",
+    "dynamic-slice",
+    "conditional",
+    "while",
+    "all-reduce",
+    "all-gather",
 )
+INSTRUCTION = re.compile(r"^\s*(?:ROOT\s+)?%\S+\s*=\s*.*?\s([a-z][a-z\-]*)\(")
 
 
 def count_kernels(hlo_text: str) -> dict[str, int]:
-    """Instructions that launch work, per computation kind, in optimised HLO text.
-
-    Counts the top-level instructions of the while-loop bodies (what runs every
-    iteration); fused computations' insides are not counted.
-    """
-    counts: dict[str, int] = {}
-    current = None
+    """Instructions that launch work in the while-loop bodies of optimised HLO text
+    (what runs every loop iteration; the insides of fusions are not counted)."""
+    computations: dict[str, list[str]] = {}
+    name = None
     for line in hlo_text.splitlines():
-        head = re.match(r"^(%?\S+)\s.*\{\s*$", line.strip()) if not line.startswith(" ") else None
-        if head and ("body" in head.group(1) or "while" in head.group(1)):
-            current = head.group(1)
-        elif head:
-            current = None
-        elif current and (m := KERNEL_OPS.search(line)):
-            counts[m.group(1)] = counts.get(m.group(1), 0) + 1
+        head = re.match(r"^(?:ENTRY\s+)?%([\w.\-]+)\s.*\{\s*$", line)
+        if head:
+            name = head.group(1)
+            computations[name] = []
+        elif line.startswith("}"):
+            name = None
+        elif name is not None:
+            computations[name].append(line)
+    bodies = set(re.findall(r"body=%([\w.\-]+)", hlo_text))
+    counts: dict[str, int] = {}
+    for body in bodies:
+        for line in computations.get(body, []):
+            m = INSTRUCTION.match(line)
+            if m and m.group(1) in LAUNCHING_OPS:
+                counts[m.group(1)] = counts.get(m.group(1), 0) + 1
     return counts
 
 
@@ -132,12 +151,14 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--methods", default="td3:none,td3:amelpred-sto")
     p.add_argument("--variants", default="loop,substeps,all")
+    p.add_argument("--parts", default="env,update,chunk")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     rows, results = [], []
     variants = {"loop": (False, False), "substeps": (True, False), "all": (True, True)}
     base = make_train(make_config("td3", "none", "paper", num_seeds=args.seeds))
-    for name in args.variants.split(","):
+    parts = set(args.parts.split(","))
+    for name in args.variants.split(",") if "env" in parts else ():
         c, run_s, compiled = env_only(base, args.iters, args.seeds, *variants[name])
         per = run_s / args.iters * 1e6
         kernels = count_kernels(compiled.as_text())
@@ -148,33 +169,23 @@ def main(argv=None) -> int:
     for method in args.methods.split(","):
         algo, rep = method.split(":")
         trainer = make_train(make_config(algo, rep, "paper", num_seeds=args.seeds))
-        c, run_s, compiled = update_only(trainer, args.iters)
-        per = run_s / args.iters * 1e6
-        kernels = count_kernels(compiled.as_text())
-        results.append(
-            {
-                "part": "update",
-                "method": method,
-                "compile_s": c,
-                "us_per_iter": per,
-                "kernels": kernels,
-            }
-        )
-        rows.append(_row("update", method, c, per, kernels))
-        c, run_s, compiled = chunk(trainer, args.iters)
-        per = run_s / args.iters * 1e6
-        kernels = count_kernels(compiled.as_text())
-        results.append(
-            {
-                "part": "chunk",
-                "method": method,
-                "compile_s": c,
-                "us_per_iter": per,
-                "kernels": kernels,
-                "paper_protocol_s": per * 1e-6 * 450_000,
-            }
-        )
-        rows.append(_row("chunk", method, c, per, kernels))
+        for part, measure in (("update", update_only), ("chunk", chunk)):
+            if part not in parts:
+                continue
+            c, run_s, compiled = measure(trainer, args.iters)
+            per = run_s / args.iters * 1e6
+            kernels = count_kernels(compiled.as_text())
+            results.append(
+                {
+                    "part": part,
+                    "method": method,
+                    "compile_s": c,
+                    "us_per_iter": per,
+                    "kernels": kernels,
+                    "paper_protocol_s": per * 1e-6 * 450_000,
+                }
+            )
+            rows.append(_row(part, method, c, per, kernels))
     columns = [
         ("part", "part", "s"),
         ("variant", "variant", "s"),
