@@ -90,9 +90,10 @@ def test_updates_before_counts_gated_updates():
 
 
 # ---- seeds, reproducibility, trace count ----------------------------------------------------
-@pytest.fixture(scope="module")
-def two_runs():
-    cfg = make_config("td3", "none", "smoke", **SMOKE)
+@pytest.fixture(scope="module", params=[("td3", "none"), ("sac", "amelpred-sto")],
+                ids=["td3", "sac-amelpredsto"])
+def two_runs(request):
+    cfg = make_config(*request.param, "smoke", **SMOKE)
     before = TRACE_COUNTS["chunk"]
     runs = []
     for _ in range(2):
@@ -114,6 +115,7 @@ def test_chunk_is_traced_once_per_trainer(two_runs):
 def test_seeds_are_independent(two_runs):
     (_, state, logs), _ = two_runs[0]
     kernels = jax.tree.leaves(state.seeds.agent.params["actor"])
+    kernels += jax.tree.leaves(state.seeds.agent.params["repr"])
     assert all(not np.allclose(k[0], k[1]) for k in kernels if k.ndim > 1)
     assert logs[-1]["losses"]["critic_loss"][0] != logs[-1]["losses"]["critic_loss"][1]
     assert not np.array_equal(
