@@ -18,6 +18,7 @@ peers.json, suite.json, summary.md.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import math
 import sys
 import time
@@ -42,6 +43,8 @@ FILES = {
 #: Device suite: each stage's share of the time left when it starts (among those left).
 SHARES = {"env": 14, "train": 34, "eval": 7, "latency": 4, "peers": 23, "protocol": 18}
 DEVICE_BUDGET_S = 400.0
+#: With a budget, the run dumps its stacks and exits this long past it (a hang).
+WATCHDOG_GRACE_S = 180.0
 #: The fewest protocol steps the device suite runs (50 chunks of 50 steps).
 MIN_PROTOCOL_STEPS = 2_500
 
@@ -284,23 +287,9 @@ def parse_args(argv) -> argparse.Namespace:
     return args
 
 
-def main(argv=None) -> int:
-    """Run the suite; 0 when every stage completed, 1 when one failed (the others
-    still ran and every file was written)."""
-    args = parse_args(sys.argv[1:] if argv is None else argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if args.jax_cache is not None:
-        jax.config.update("jax_compilation_cache_dir", args.jax_cache)
-    device = args.device_suite
-    budget_s = args.budget_s if args.budget_s is not None else (DEVICE_BUDGET_S if device else None)
-    settings = plan(args.quick, device, args.protocol_steps)
-    if args.only is not None:
-        stages = [s for s in STAGES if s in args.only]
-    else:
-        stages = [s for s in STAGES if s != "protocol" or device or args.paper_protocol]
-    mode = ("device suite" if device else "plain") + (", quick" if args.quick else "")
-    total = Budget.of(budget_s)
+def run_stages(stages, settings: dict, total: Budget, out: Path, mode: str, quick: bool) -> bool:
+    """Run ``stages`` in order, each within its share of ``total``; write every file
+    after each stage. Returns whether a stage failed."""
     info = machine_info()
     done, log, failed = {}, [], False
     for i, name in enumerate(stages):
@@ -312,9 +301,7 @@ def main(argv=None) -> int:
         print(f"\n=== {name} (budget {shown}) ===", flush=True)
         start = time.perf_counter()
         try:
-            payload = RUNNERS[name](
-                settings[name], budget, done, args.quick, settings["iterations"]
-            )
+            payload = RUNNERS[name](settings[name], budget, done, quick, settings["iterations"])
             status = "ok"
         except Exception as err:  # record, go on with the other stages
             traceback.print_exc()
@@ -322,14 +309,37 @@ def main(argv=None) -> int:
         wall = time.perf_counter() - start
         log.append({"stage": name, "budget_s": seconds, "wall_s": wall, "status": status})
         if payload is not None:
-            key = "train" if name == "protocol" else name
-            done[key] = payload
+            done["train" if name == "protocol" else name] = payload
             write_json(out / FILES[name], payload)
-        write_json(
-            out / "suite.json", {"machine": info, "mode": mode, "budget_s": budget_s, "stages": log}
-        )
+        write_json(out / "suite.json", {"machine": info, "mode": mode, "stages": log})
         (out / "summary.md").write_text(summary(info, mode, done, log))
     print((out / "summary.md").read_text())
+    return failed
+
+
+def main(argv=None) -> int:
+    """Run the suite; 0 when every stage completed, 1 when one failed (the others
+    still ran and every file was written)."""
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    device = args.device_suite
+    budget_s = args.budget_s if args.budget_s is not None else (DEVICE_BUDGET_S if device else None)
+    if args.jax_cache is not None:
+        jax.config.update("jax_compilation_cache_dir", args.jax_cache)
+    settings = plan(args.quick, device, args.protocol_steps)
+    if args.only is not None:
+        stages = [s for s in STAGES if s in args.only]
+    else:
+        stages = [s for s in STAGES if s != "protocol" or device or args.paper_protocol]
+    mode = ("device suite" if device else "plain") + (", quick" if args.quick else "")
+    mode += "" if budget_s is None else f", budget {budget_s:g} s"
+    if budget_s is not None:  # a hang dumps every thread's stack and exits
+        faulthandler.dump_traceback_later(budget_s + WATCHDOG_GRACE_S, exit=True)
+    try:
+        failed = run_stages(stages, settings, Budget.of(budget_s), out, mode, args.quick)
+    finally:
+        faulthandler.cancel_dump_traceback_later()
     return 1 if failed else 0
 
 

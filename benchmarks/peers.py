@@ -375,11 +375,18 @@ def run(
                 if procs > (os.cpu_count() or 1):
                     notes.append(f"SB3 {algo} x {procs} processes: more than the CPUs, skipped")
                     continue
-                if budget.allows(f"SB3 {algo} x {procs} processes", last_s):
+                if not budget.allows(f"SB3 {algo} x {procs} processes", last_s):
+                    continue
+                try:
                     row = measure_sb3(spec, procs)
-                    last_s = row["wall_s"]
-                    sb3["rows"].append(row)
-                    print(f"  SB3 {algo} x {procs}: {row['steps_per_s']:,.1f} steps/s", flush=True)
+                except Exception as err:  # a peer's failure is a result, not a crash
+                    notes.append(
+                        f"SB3 {algo} x {procs} processes failed: {type(err).__name__}: {err}"
+                    )
+                    continue
+                last_s = row["wall_s"]
+                sb3["rows"].append(row)
+                print(f"  SB3 {algo} x {procs}: {row['steps_per_s']:,.1f} steps/s", flush=True)
     jax_rows = jaxogn_rows(algos, seeds, iterations, repeats, quick, train_rows, budget)
     cf = measure_crazyflow(cf_sizes, cf_steps, repeats, list(env_rows), budget)
     if not cf["installed"]:
