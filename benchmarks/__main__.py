@@ -161,10 +161,14 @@ def _peers(s: dict, budget: Budget, done: dict, quick: bool, iterations: int) ->
     )
 
 
-def fit_protocol_steps(train_rows, eval_rows, methods, seeds: int, seconds: float) -> int | None:
-    """Protocol steps per seed that fit ``seconds`` for all ``methods``, from the
-    measured per-step chunk time and the compile, init and evaluation costs of the first
-    method (nearest seed count); None when there is no training row to go by."""
+def fit_protocol_steps(
+    train_rows, eval_rows, methods, seeds: int, seconds: float
+) -> tuple[int, float] | None:
+    """Protocol steps per seed that fit ``seconds`` for all ``methods`` (a multiple of
+    50 in [2 500, 450 000]) and the predicted seconds of one method at those steps, from
+    the first method's training row (nearest seed count: per-step chunk time, compile,
+    init) and evaluation row (compile, 5 evaluations); seeds scale linearly. None when
+    there is no training row to go by."""
     algo, rep = methods[0]
     rows = [r for r in train_rows if (r["algo"], r["repr"]) == (algo, rep)]
     if not rows:
@@ -177,21 +181,25 @@ def fit_protocol_steps(train_rows, eval_rows, methods, seeds: int, seconds: floa
         e = min(evals, key=lambda r: abs(r["seeds"] - seeds))
         evals_s = e["compile_s"] + 5 * e["median_s"] * max(seeds / e["seeds"], 1.0)
     fixed = row["compile_s"] + row["init_s"] + evals_s
-    steps = (seconds / len(methods) - fixed) / per_step
-    steps = int(steps) // train_throughput.PAPER_CHUNKS * train_throughput.PAPER_CHUNKS
-    return min(max(steps, MIN_PROTOCOL_STEPS), train_throughput.PAPER_STEPS)
+    chunks = train_throughput.PAPER_CHUNKS
+    steps = int((seconds / len(methods) - fixed) / per_step) // chunks * chunks
+    steps = min(max(steps, MIN_PROTOCOL_STEPS), train_throughput.PAPER_STEPS)
+    return steps, fixed + steps * per_step
 
 
 def _protocol(s: dict, budget: Budget, done: dict, quick: bool, iterations: int) -> dict:
-    """The protocol rows, merged into the training benchmark's payload."""
-    steps = s["steps"]
+    """The protocol rows, merged into the training benchmark's payload; with steps None,
+    as many steps as fit the stage's time (none when even the fewest do not)."""
+    steps, methods = s["steps"], s["methods"]
     if steps is None:
         train_rows = done.get("train", {}).get("results", [])
         eval_rows = done.get("eval", {}).get("results", [])
-        steps = fit_protocol_steps(train_rows, eval_rows, s["methods"], s["seeds"], budget.left())
-        steps = steps or 45_000
+        fit = fit_protocol_steps(train_rows, eval_rows, methods, s["seeds"], budget.left())
+        steps = 45_000 if fit is None else fit[0]
+        if fit is not None and not budget.allows(f"protocol at {steps:,} steps", fit[1]):
+            methods = []
     part = train_throughput.run(
-        [], iterations, 1, quick, s["methods"], s["seeds"], steps, protocol_budget=budget
+        [], iterations, 1, quick, methods, s["seeds"], steps, protocol_budget=budget
     )
     train = done.get("train")
     if train is None:

@@ -283,6 +283,12 @@ def measure_crazyflow(sizes, steps: int, repeats: int, env_rows, budget: Budget)
     for row in result["rows"]:
         n = row["num_envs"]
         if n not in ours:
+            last = max(ours.values(), key=lambda r: r["num_envs"], default=None)
+            cost = (
+                last and last["compile_s"] + (repeats + 1) * last["median_s"] * n / last["num_envs"]
+            )
+            if not budget.allows(f"jaxogn env x {n:,} envs beside crazyflow", cost or 0.0):
+                continue
             ours[n] = env_throughput.measure("analytic", n, 10, repeats, None)
         row["jaxogn_physics_steps_per_s"] = ours[n]["physics_steps_per_s"]
         row["ratio"] = row["jaxogn_physics_steps_per_s"] / row["crazyflow_physics_steps_per_s"]

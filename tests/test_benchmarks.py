@@ -152,10 +152,15 @@ def test_fit_protocol_steps_by_hand():
     train[0].update(compile_s=10.0, init_s=2.0)
     evals = [{"algo": "td3", "repr": "none", "seeds": 5, "compile_s": 5.0, "median_s": 1.0}]
     methods = [("td3", "none"), ("td3", "amelpred-sto")]
-    assert suite.fit_protocol_steps(train, evals, methods, 5, 222.0) == 8_900
-    assert suite.fit_protocol_steps(train, evals, methods, 5, 1.0) == suite.MIN_PROTOCOL_STEPS
-    assert suite.fit_protocol_steps(train, evals, methods, 5, 1e9) == 450_000
-    assert suite.fit_protocol_steps([], evals, methods, 5, 222.0) is None
+    fit = suite.fit_protocol_steps
+    assert fit(train, evals, methods, 5, 222.0) == (8_900, pytest.approx(111.0))
+    # too little time: the fewest steps, predicted 22 + 2 500 x 0.01 s
+    assert fit(train, evals, methods, 5, 1.0) == (2_500, pytest.approx(47.0))
+    assert fit(train, evals, methods, 5, 1e9) == (450_000, pytest.approx(4_522.0))
+    # 10 seeds from the 5-seed rows: per-step and evaluation costs double
+    # (111 - (10 + 2 + 5 + 10)) / 0.02 = 4 200
+    assert fit(train, evals, methods, 10, 222.0) == (4_200, pytest.approx(111.0))
+    assert fit([], evals, methods, 5, 222.0) is None
 
 
 def test_amelpred_cost_and_peer_ratios_pair_the_right_rows():
@@ -195,3 +200,15 @@ def test_numpy_export_computes_the_agents_actions(algo, rep):
     else:
         np.testing.assert_allclose(got, expected, atol=2e-5)
         assert np.all(np.abs(got) <= 1.0)
+
+
+def test_device_protocol_is_skipped_when_even_the_fewest_steps_do_not_fit():
+    row = {"algo": "td3", "repr": "amelpred-sto", "seeds": 5, "iterations": 100}
+    row.update(median_s=1.0, compile_s=10.0, init_s=2.0)
+    done = {"train": {"results": [row], "protocol": [], "notes": [], "config": {}}}
+    settings = {"methods": suite.PROTOCOL_METHODS, "seeds": 5, "steps": None}
+    train = suite._protocol(settings, Budget.of(30.0), done, False, 200)
+    assert train is done["train"] and train["protocol"] == []
+    # 2 500 steps x 0.01 s + 12 s = 37 s > 30 s
+    assert any(n.startswith("protocol at 2,500 steps: skipped") for n in train["notes"])
+    assert train["config"]["protocol_methods"] == []
