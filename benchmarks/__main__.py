@@ -265,7 +265,9 @@ def summary(info: dict, mode: str, done: dict, log: list[dict]) -> str:
 
 def parse_args(argv) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
-        prog="python -m benchmarks", description=__doc__.split("\n")[0]
+        prog="python -m benchmarks",
+        description="The benchmark suite: env, training, evaluation, latency, peers and the "
+        "paper protocol, as JSON files, suite.json and summary.md under --out.",
     )
     parser.add_argument("--out", default="bench-results", help="output folder (flat)")
     parser.add_argument("--quick", action="store_true", help="tiny sizes (CPU, CI)")
