@@ -227,6 +227,8 @@ DELEGATED = (
 def _delegated_main(module: str):
     import importlib
 
+    if module.startswith("benchmarks") and Path("benchmarks", "__main__.py").exists():
+        sys.path.insert(0, str(Path.cwd()))  # the console script's path lacks the checkout
     try:
         return importlib.import_module(module).main
     except ModuleNotFoundError as e:
