@@ -17,6 +17,10 @@ One update (the paper's joint optimisation):
 
 Every counter that gates work (``update_index``, ``iteration``) is unbatched, so under
 ``vmap`` over seeds each ``lax.cond`` stays a real branch.
+
+The per-run hyperparameters (``HPARAMS``: learning rates, Polyak rates, the
+representation loss weight, gamma) are leaves of ``AgentState.hparams``, not constants
+of the program, so runs with different values share one compiled program (a sweep).
 """
 
 from __future__ import annotations
@@ -32,19 +36,40 @@ from flax import struct
 from jaxogn.amelpred import Representation
 from jaxogn.config import AgentConfig, ReprConfig
 
+#: Per-run hyperparameters: name -> (config section, field). ``lr`` is the actor's,
+#: critic's and SAC temperature's Adam rate, ``repr_lr`` the representation's; ``tau``
+#: the actor/critic target rate, ``repr_tau`` the target encoder's; ``repr_coef`` the
+#: representation loss weight; ``gamma`` the discount.
+HPARAMS = {
+    "lr": ("agent", "lr"),
+    "repr_lr": ("repr", "lr"),
+    "tau": ("agent", "tau"),
+    "repr_tau": ("repr", "tau"),
+    "repr_coef": ("repr", "coef"),
+    "gamma": ("agent", "gamma"),
+}
+
+
+def hparams_of(agent: AgentConfig, representation: ReprConfig) -> dict[str, float]:
+    """The ``HPARAMS`` values of a config."""
+    sections = {"agent": agent, "repr": representation}
+    return {name: getattr(sections[s], f) for name, (s, f) in HPARAMS.items()}
+
 
 @struct.dataclass
 class AgentState:
-    """Parameters, targets and optimiser states of one seed.
+    """Parameters, targets, optimiser states and hyperparameters of one seed.
 
     ``params`` has ``critic`` (DQN: the Q-network), ``repr`` (online representation),
     and per algorithm ``actor`` and ``log_alpha``; ``target`` has ``critic``, ``repr``
-    and TD3's ``actor``; ``opt_state`` one entry per optimised group.
+    and TD3's ``actor``; ``opt_state`` one entry per optimised group; ``hparams`` the
+    ``HPARAMS`` as float32 scalars.
     """
 
     params: dict
     target: dict
     opt_state: dict
+    hparams: dict
 
 
 class Algorithm(Protocol):
@@ -55,11 +80,11 @@ class Algorithm(Protocol):
 
     def init(self, key, z_dim: int) -> tuple[dict, dict]: ...
     def act(self, params: dict, z, key, progress, explore: bool): ...
-    def td_target(self, params: dict, target: dict, z_next, batch: dict, key): ...
+    def td_target(self, params: dict, target: dict, z_next, batch: dict, key, gamma=None): ...
     def critic_loss(self, critic, z, action, target) -> tuple[Any, dict]: ...
     def actor_due(self, update_index): ...
     def actor_loss(self, actor, params: dict, z, key) -> tuple[Any, dict]: ...
-    def on_iteration(self, params: dict, target: dict, iteration) -> dict: ...
+    def on_iteration(self, params: dict, target: dict, iteration, tau) -> dict: ...
 
 
 def polyak(online, target, tau):
@@ -67,8 +92,9 @@ def polyak(online, target, tau):
     return jax.tree.map(lambda o, t: (1.0 - tau) * t + tau * o, online, target)
 
 
-def adam(lr: float, max_grad_norm: float | None = None) -> optax.GradientTransformation:
-    """Adam, optionally after global-norm clipping."""
+def adam(lr, max_grad_norm: float | None = None) -> optax.GradientTransformation:
+    """Adam, optionally after global-norm clipping; ``lr`` may be traced (a per-run
+    leaf: Adam's state does not depend on it)."""
     if max_grad_norm is None:
         return optax.adam(lr)
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
@@ -91,24 +117,29 @@ class Agent:
     def config(self) -> AgentConfig:
         return self.algo.config
 
-    def _optimisers(self) -> dict[str, optax.GradientTransformation]:
-        cfg = self.config
-        txs = {"critic": adam(cfg.lr, cfg.max_grad_norm), "repr": adam(self.repr_config.lr)}
+    def _optimisers(self, hparams: dict) -> dict[str, optax.GradientTransformation]:
+        lr = hparams["lr"]
+        txs = {"critic": adam(lr, self.config.max_grad_norm), "repr": adam(hparams["repr_lr"])}
         if self.algo.soft_targets:
-            txs["actor"] = adam(cfg.lr)
-        if cfg.algo == "sac":
-            txs["log_alpha"] = adam(cfg.lr)
+            txs["actor"] = adam(lr)
+        if self.config.algo == "sac":
+            txs["log_alpha"] = adam(lr)
         return txs
 
-    def init(self, key) -> AgentState:
-        """Fresh parameters, targets (copies) and optimiser states."""
+    def init(self, key, hparams: dict | None = None) -> AgentState:
+        """Fresh parameters, targets (copies) and optimiser states; ``hparams`` (name
+        -> scalar, every ``HPARAMS`` name) default to the configs' values."""
+        hparams = hparams_of(self.config, self.repr_config) if hparams is None else hparams
+        if set(hparams) != set(HPARAMS):
+            raise ValueError(f"hparams must name {sorted(HPARAMS)}, got {sorted(hparams)}")
+        hparams = {name: jnp.asarray(hparams[name], jnp.float32) for name in HPARAMS}
         k_algo, k_repr = jax.random.split(key)
         params, target = self.algo.init(k_algo, self.repr.latent_dim)
         rp = self.repr.init(k_repr)
         params = {**params, "repr": rp.online}
         target = {**target, "repr": rp.target}
-        opt_state = {name: tx.init(params[name]) for name, tx in self._optimisers().items()}
-        return AgentState(params=params, target=target, opt_state=opt_state)
+        opt_state = {name: tx.init(params[name]) for name, tx in self._optimisers(hparams).items()}
+        return AgentState(params=params, target=target, opt_state=opt_state, hparams=hparams)
 
     def act(self, state: AgentState, obs, key, progress, explore: bool):
         """Actions for a batch of observations (N, obs_dim).
@@ -123,10 +154,10 @@ class Agent:
     def update(self, state: AgentState, batch: dict, key, update_index):
         """One gradient step on ``batch`` (obs, action, reward, next_obs, terminated)."""
         k_target, k_repr, k_actor = jax.random.split(key, 3)
-        params, target, opt_state = state.params, state.target, state.opt_state
-        txs = self._optimisers()
+        params, target, opt_state, hp = state.params, state.target, state.opt_state, state.hparams
+        txs = self._optimisers(hp)
         z_next = self.repr.target_features(params["repr"], target["repr"], batch["next_obs"])
-        y = self.algo.td_target(params, target, z_next, batch, k_target)
+        y = self.algo.td_target(params, target, z_next, batch, k_target, hp["gamma"])
 
         def joint_loss(critic, online):
             z, r_loss, r_metrics = self.repr.forward(
@@ -137,7 +168,7 @@ class Agent:
                 k if k.startswith("repr") else f"repr_{k}": v for k, v in r_metrics.items()
             }
             metrics = {**q_metrics, **r_metrics, "repr_loss": r_loss, "critic_loss": q_loss}
-            return q_loss + self.repr_config.coef * r_loss, metrics
+            return q_loss + hp["repr_coef"] * r_loss, metrics
 
         (_, metrics), (g_critic, g_repr) = jax.value_and_grad(
             joint_loss, argnums=(0, 1), has_aux=True
@@ -146,8 +177,8 @@ class Agent:
         online, opt_repr = _apply(txs["repr"], g_repr, opt_state["repr"], params["repr"])
         params = {**params, "critic": critic, "repr": online}
         opt_state = {**opt_state, "critic": opt_critic, "repr": opt_repr}
-        target = {**target, "repr": self.repr.update_target(online, target["repr"])}
-        state = AgentState(params=params, target=target, opt_state=opt_state)
+        target = {**target, "repr": self.repr.update_target(online, target["repr"], hp["repr_tau"])}
+        state = state.replace(params=params, target=target, opt_state=opt_state)
         if self.algo.soft_targets:
             state, actor_metrics = self._actor_step(state, batch, k_actor, update_index, txs)
             metrics = {**metrics, **actor_metrics}
@@ -174,15 +205,16 @@ class Agent:
                 )
                 params = {**params, "log_alpha": log_alpha}
                 opt_state = {**opt_state, "log_alpha": opt_alpha}
-            tau = self.config.tau
+            tau = state.hparams["tau"]
             target = {
                 **target,
                 **{n: polyak(params[n], target[n], tau) for n in self.algo.soft_targets},
             }
-            return AgentState(params=params, target=target, opt_state=opt_state), metrics
+            return state.replace(params=params, target=target, opt_state=opt_state), metrics
 
         return jax.lax.cond(self.algo.actor_due(update_index), step, lambda s: (s, zeros), state)
 
     def on_iteration(self, state: AgentState, iteration) -> AgentState:
         """Per env-iteration hook (DQN's hard target copy every N env steps)."""
-        return state.replace(target=self.algo.on_iteration(state.params, state.target, iteration))
+        target = self.algo.on_iteration(state.params, state.target, iteration, state.hparams["tau"])
+        return state.replace(target=target)

@@ -49,19 +49,20 @@ class DQN:
         coin = jax.random.uniform(k_coin, greedy.shape) < linear_epsilon(self.config, progress)
         return jnp.where(coin, random, greedy)
 
-    def td_target(self, params, target, z_next, batch, key):
+    def td_target(self, params, target, z_next, batch, key, gamma=None):
+        gamma = self.config.gamma if gamma is None else gamma
         q_next = self.net.apply(target["critic"], z_next)
-        return losses.dqn_target(q_next, batch["reward"], batch["terminated"], self.config.gamma)
+        return losses.dqn_target(q_next, batch["reward"], batch["terminated"], gamma)
 
     def critic_loss(self, critic, z, action, target):
         q = self.net.apply(critic, z)
         return losses.dqn_loss(q, action, target), {"q": jnp.mean(jnp.max(q, axis=-1))}
 
-    def on_iteration(self, params, target, iteration):
+    def on_iteration(self, params, target, iteration, tau):
         due = iteration % self.target_every == 0
         critic = jax.lax.cond(
             due,
-            lambda: polyak(params["critic"], target["critic"], self.config.tau),
+            lambda: polyak(params["critic"], target["critic"], tau),
             lambda: target["critic"],
         )
         return {**target, "critic": critic}

@@ -54,12 +54,13 @@ class SAC:
             return self._sample(params["actor"], z, key)[0]
         return jnp.tanh(self.actor.apply(params["actor"], z)[0])
 
-    def td_target(self, params, target, z_next, batch, key):
+    def td_target(self, params, target, z_next, batch, key, gamma=None):
+        gamma = self.config.gamma if gamma is None else gamma
         a_next, logp_next = self._sample(params["actor"], z_next, key)
         q_next = self.critic.apply(target["critic"], z_next, a_next)
         alpha = jnp.exp(params["log_alpha"])
         return losses.sac_target(
-            q_next, logp_next, alpha, batch["reward"], batch["terminated"], self.config.gamma
+            q_next, logp_next, alpha, batch["reward"], batch["terminated"], gamma
         )
 
     def critic_loss(self, critic, z, action, target):
@@ -79,5 +80,5 @@ class SAC:
     def alpha_loss(self, log_alpha, logp_mean):
         return losses.alpha_loss(log_alpha, logp_mean, self.target_entropy)
 
-    def on_iteration(self, params, target, iteration):
+    def on_iteration(self, params, target, iteration, tau):
         return target

@@ -41,13 +41,14 @@ class TD3:
         noise = self.config.exploration_noise * jax.random.normal(key, action.shape)
         return jnp.clip(action + noise, -1.0, 1.0)
 
-    def td_target(self, params, target, z_next, batch, key):
+    def td_target(self, params, target, z_next, batch, key, gamma=None):
         cfg = self.config
+        gamma = cfg.gamma if gamma is None else gamma
         a_next = losses.smoothed_target_action(
             self.actor.apply(target["actor"], z_next), key, cfg.target_noise, cfg.target_noise_clip
         )
         q_next = self.critic.apply(target["critic"], z_next, a_next)
-        return losses.td3_target(q_next, batch["reward"], batch["terminated"], cfg.gamma)
+        return losses.td3_target(q_next, batch["reward"], batch["terminated"], gamma)
 
     def critic_loss(self, critic, z, action, target):
         q = self.critic.apply(critic, z, action)
@@ -61,5 +62,5 @@ class TD3:
         loss = losses.td3_actor_loss(q1)
         return loss, {"actor_loss": loss}
 
-    def on_iteration(self, params, target, iteration):
+    def on_iteration(self, params, target, iteration, tau):
         return target
