@@ -8,22 +8,34 @@ Layout::
     RUN/checkpoints/<chunk>/ orbax checkpoints of the whole TrainState
     RUN/figures/             figures of ``jaxogn report``
 
-A run directory is never silently overwritten: opening an existing one needs
+A sweep (``jaxogn.sweep``) is a directory of run directories, one per point::
+
+    OUT/sweep.json           base config, the sweep and its points' labels
+    OUT/<label>/             a run directory without checkpoints (e.g. OUT/lr=0.0003/)
+    OUT/checkpoints/<chunk>/ orbax checkpoints of the shared TrainState (every point)
+    OUT/sweep.md, sweep.csv  the points side by side
+
+A directory is never silently overwritten: opening an existing one needs
 ``resume=True`` (continue from its last checkpoint, with the same config) or
-``force=True`` (delete it first).
+``force=True`` (delete it first). Only the writer (process 0 of a multi-host job)
+writes; every process checks, and all wait for each other around the writes.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from jaxogn import distributed
 from jaxogn.config import TrainConfig
+
+SWEEP_FILE = "sweep.json"
 
 
 class RunDirError(ValueError):
@@ -34,8 +46,39 @@ def eval_name(step: int) -> str:
     return f"step_{step:07d}.npz"
 
 
+def read_config(path: Path) -> TrainConfig:
+    """The TrainConfig of a config.json (extra keys such as 'method' ignored)."""
+    saved = json.loads(Path(path).read_text())
+    return TrainConfig.from_dict({k: v for k, v in saved.items() if k in TrainConfig().to_dict()})
+
+
+def _claim(path: Path, resume: bool, force: bool, writer: bool, mismatch: Callable) -> bool:
+    """Check (every process) and clear (the writer, on ``force``) a directory about to
+    hold a run or sweep; ``mismatch()`` -> reason why a resume does not fit, or None.
+    Returns whether an existing directory is resumed."""
+    exists = any((path / f).exists() for f in ("config.json", "metrics.jsonl", SWEEP_FILE))
+    if exists and resume:
+        reason = mismatch()
+        if reason:
+            raise RunDirError(f"{path}: {reason}")
+    elif exists and not force:
+        raise RunDirError(
+            f"{path} already holds a run; pass --resume to continue it or --force to overwrite it"
+        )
+    elif resume and not exists:
+        raise RunDirError(f"{path}: nothing to resume (no config.json)")
+    distributed.barrier("jaxogn-rundir-checked")
+    if exists and force and not resume and writer:
+        shutil.rmtree(path)
+    return exists and resume
+
+
 class RunDir:
-    """A run directory opened for writing (see module docstring)."""
+    """A run directory opened for writing (see module docstring).
+
+    ``label`` names a sweep point: its method becomes e.g. 'TD3 lr=0.0003' (distinct
+    names for ``jaxogn report``) and config.json records it under 'sweep'.
+    """
 
     def __init__(
         self,
@@ -44,43 +87,38 @@ class RunDir:
         resume: bool = False,
         force: bool = False,
         writer: bool = True,
+        label: str = "",
     ):
         self.path = Path(path)
         self.config = config
         self.writer = writer
-        exists = (self.path / "config.json").exists() or (self.path / "metrics.jsonl").exists()
-        if exists and resume:
-            saved = json.loads((self.path / "config.json").read_text())
-            saved = {k: v for k, v in saved.items() if k in config.to_dict()}
-            if TrainConfig.from_dict(saved) != config:
-                raise RunDirError(
-                    f"{self.path}: --resume needs the same config as the run's "
-                    "config.json (it differs)"
-                )
-        elif exists and not force:
-            raise RunDirError(
-                f"{self.path} already holds a run; pass --resume to continue it "
-                "or --force to overwrite it"
-            )
-        elif exists and force and writer:
-            shutil.rmtree(self.path)
-        elif resume and not exists:
-            raise RunDirError(f"{self.path}: nothing to resume (no config.json)")
+        self.label = label
+        resumed = _claim(self.path, resume, force, writer, self._mismatch)
         if writer:
             (self.path / "eval").mkdir(parents=True, exist_ok=True)
-            if not exists or not resume:
+            if not resumed:
                 self._write_config()
-        self._manager = None
+        distributed.barrier("jaxogn-rundir-ready")
+        self._checkpoints = None
+
+    @property
+    def method(self) -> str:
+        return f"{self.config.method} {self.label}" if self.label else self.config.method
 
     # ---- config and metrics ---------------------------------------------------------------
+    def _mismatch(self) -> str | None:
+        if not (self.path / "config.json").exists():
+            return "holds a sweep (sweep.json), not a single run"
+        if read_config(self.path / "config.json") != self.config:
+            return "--resume needs the same config as the run's config.json (it differs)"
+        return None
+
     def _write_config(self) -> None:
         from jaxogn import __version__
 
-        data = {
-            **self.config.to_dict(),
-            "method": self.config.method,
-            "jaxogn_version": __version__,
-        }
+        data = {**self.config.to_dict(), "method": self.method, "jaxogn_version": __version__}
+        if self.label:
+            data["sweep"] = self.label
         (self.path / "config.json").write_text(json.dumps(data, indent=2) + "\n")
 
     def log(self, record: dict) -> None:
@@ -112,30 +150,115 @@ class RunDir:
             np.savez_compressed(path, **arrays)
         return path
 
-    # ---- checkpoints ----------------------------------------------------------------------
+    # ---- checkpoints (a single run keeps its own) -------------------------------------
+    @property
+    def checkpoints(self) -> Checkpoints:
+        if self._checkpoints is None:
+            self._checkpoints = Checkpoints(self.path / "checkpoints")
+        return self._checkpoints
+
+    def close(self) -> None:
+        if self._checkpoints is not None:
+            self._checkpoints.close()
+            self._checkpoints = None
+
+
+class SweepDir:
+    """A sweep's directory (see module docstring): ``runs`` holds one ``RunDir`` per
+    point, in the order of ``points`` ((label, config) each)."""
+
+    def __init__(
+        self,
+        path,
+        config: TrainConfig,
+        sweep: dict,
+        points,
+        resume: bool = False,
+        force: bool = False,
+        writer: bool = True,
+    ):
+        self.path = Path(path)
+        self.writer = writer
+        spec = {
+            "config": config.to_dict(),
+            "sweep": {k: [float(v) for v in vs] for k, vs in sweep.items()},
+            "points": [name for name, _ in points],
+        }
+        self._spec = json.loads(json.dumps(spec))  # as read back (tuples become lists)
+        resumed = _claim(self.path, resume, force, writer, self._mismatch)
+        if writer:
+            self.path.mkdir(parents=True, exist_ok=True)
+            if not resumed:
+                (self.path / SWEEP_FILE).write_text(json.dumps(self._spec, indent=2) + "\n")
+        distributed.barrier("jaxogn-sweepdir-ready")
+        self.runs = [
+            RunDir(self.path / name, c, resume=resumed, writer=writer, label=name)
+            for name, c in points
+        ]
+        self.checkpoints = Checkpoints(self.path / "checkpoints")
+
+    def _mismatch(self) -> str | None:
+        if not (self.path / SWEEP_FILE).exists():
+            return "holds a single run, not a sweep (no sweep.json)"
+        if json.loads((self.path / SWEEP_FILE).read_text()) != self._spec:
+            return "--resume needs the same config and sweep as its sweep.json (they differ)"
+        return None
+
+    def write(self, name: str, text: str) -> Path:
+        path = self.path / name
+        if self.writer:
+            path.write_text(text)
+        return path
+
+    def close(self) -> None:
+        for run in self.runs:
+            run.close()
+        self.checkpoints.close()
+
+
+def read_sweep(path: Path) -> dict:
+    """A sweep.json: {'config': TrainConfig, 'sweep': {name: values}, 'points': labels}."""
+    spec = json.loads((Path(path) / SWEEP_FILE).read_text())
+    return {**spec, "config": TrainConfig.from_dict(spec["config"])}
+
+
+class Checkpoints:
+    """Orbax checkpoints of a ``TrainState`` (raw PRNG key data) by chunk, keeping the
+    last two. Saving is collective: every process of a multi-host job calls ``save``
+    and writes its own shards; orbax's primary host (process 0) writes the metadata."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self._manager = None
+
     @property
     def manager(self) -> ocp.CheckpointManager:
         if self._manager is None:
             options = ocp.CheckpointManagerOptions(max_to_keep=2, create=True)
             self._manager = ocp.CheckpointManager(
-                (self.path / "checkpoints").absolute(), options=options
+                self.path.absolute(),
+                options=options,
+                item_handlers=ocp.StandardCheckpointHandler(),
             )
         return self._manager
 
-    def save_checkpoint(self, chunk: int, state) -> None:
-        """Save the whole train state (raw PRNG key data) after ``chunk`` chunks."""
+    def save(self, chunk: int, state) -> None:
+        """Save the whole train state after ``chunk`` chunks (asynchronously)."""
         self.manager.save(chunk, args=ocp.args.StandardSave(state))
 
-    def latest_chunk(self) -> int | None:
-        if not (self.path / "checkpoints").exists():
+    def latest(self) -> int | None:
+        if not self.path.exists():
             return None
         return self.manager.latest_step()
 
-    def restore_checkpoint(self, template, chunk: int | None = None):
-        """Restore the state saved after ``chunk`` (default: the latest) into the
-        structure, shapes and shardings of ``template``."""
-        chunk = self.latest_chunk() if chunk is None else chunk
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
+    def saved_runs(self, chunk: int) -> int:
+        """Length of the run axis (padding included) of the state saved at ``chunk``."""
+        leaves = jax.tree.leaves(self.manager.item_metadata(chunk).tree["seeds"])
+        return leaves[0].shape[0]
+
+    def restore(self, chunk: int, abstract):
+        """The state saved at ``chunk`` with the shapes, dtypes and shardings of
+        ``abstract`` (a pytree of ``jax.ShapeDtypeStruct``)."""
         return self.manager.restore(chunk, args=ocp.args.StandardRestore(abstract))
 
     def close(self) -> None:

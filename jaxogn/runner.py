@@ -3,6 +3,11 @@
 Nothing crosses to the host inside a chunk; between chunks the loop fetches the
 chunk's logs (one transfer), writes a ``metrics.jsonl`` line, evaluates at the
 protocol's checkpoints, saves orbax checkpoints and advances the progress bar.
+
+The runs are sharded over every visible device (or ``devices`` of them) and, in a
+multi-host job (``jaxogn.distributed``), over every process's devices; only process 0
+writes files. A sweep trains every point in the one program and writes one run
+directory per point plus a side-by-side table (see ``jaxogn.rundir``).
 """
 
 from __future__ import annotations
@@ -15,9 +20,11 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
+from jaxogn import distributed
+from jaxogn import sweep as sweeps
 from jaxogn.config import TrainConfig
 from jaxogn.evaluate import summarise
-from jaxogn.rundir import RunDir
+from jaxogn.rundir import SWEEP_FILE, Checkpoints, RunDir, SweepDir, read_config, read_sweep
 from jaxogn.train import Trainer, TrainState, make_train
 
 #: Per-step arrays stored at reduced precision (trajectories for figures).
@@ -44,7 +51,9 @@ def eval_record(trainer: Trainer, results: dict, chunk: int, step: int) -> dict:
 
 def chunk_record(trainer: Trainer, logs: dict, chunk: int, seconds: float) -> dict:
     """The metrics.jsonl line of a chunk (losses and episode stats per seed); ``logs``
-    are host arrays, ``seconds`` the chunk's wall time without compilation."""
+    are host arrays (of one sweep point's seeds), ``seconds`` the chunk's wall time
+    without compilation. ``steps_per_s`` and ``updates_per_s`` count every real run
+    of the compiled program (all sweep points, no padding)."""
     cfg = trainer.config
     updates = float(logs["updates"])
     return {
@@ -52,13 +61,34 @@ def chunk_record(trainer: Trainer, logs: dict, chunk: int, seconds: float) -> di
         "chunk": chunk,
         "step": chunk * cfg.chunk_steps,
         "seconds": seconds,
-        "steps_per_s": cfg.chunk_steps * cfg.num_seeds / seconds,
-        "updates_per_s": updates * cfg.num_seeds / seconds,
+        "steps_per_s": cfg.chunk_steps * trainer.num_runs / seconds,
+        "updates_per_s": updates * trainer.num_runs / seconds,
         "losses": {k: np.asarray(v).tolist() for k, v in logs["losses"].items()},
         "episodes": np.asarray(logs["episodes"]).tolist(),
         "episode_return": np.asarray(logs["episode_return"]).tolist(),
         "episode_success": np.asarray(logs["episode_success"]).tolist(),
     }
+
+
+def _point(tree, runs: slice):
+    """The runs ``runs`` of host arrays with a leading run axis (scalars kept)."""
+    return jax.tree.map(lambda x: x[runs] if np.ndim(x) else x, tree)
+
+
+def restore_state(trainer: Trainer, checkpoints: Checkpoints, chunk: int, runs=None) -> TrainState:
+    """The state saved at ``chunk`` as ``trainer``'s state.
+
+    ``runs``: the saved runs that are ``trainer``'s real runs, in order (default: the
+    first ``num_runs``). A checkpoint of the same layout restores straight into the
+    trainer's shardings; one of another layout (saved on another device count, so
+    with other padding, or a sweep of which ``trainer`` is one point) is restored
+    replicated (it must fit on one device), then re-laid out with ``take_runs``.
+    """
+    runs = tuple(range(trainer.num_runs)) if runs is None else tuple(runs)
+    saved = checkpoints.saved_runs(chunk)
+    if saved == trainer.padded_runs and runs == tuple(range(trainer.num_runs)):
+        return checkpoints.restore(chunk, trainer.abstract_state())
+    return trainer.take_runs(checkpoints.restore(chunk, trainer.abstract_state(saved)), runs)
 
 
 def run(
@@ -71,6 +101,8 @@ def run(
     progress: bool = True,
     on_record: Callable[[dict], None] | None = None,
     stop_after: int | None = None,
+    devices: int | None = None,
+    sweep: dict[str, list[float]] | None = None,
 ) -> tuple[TrainState, list[dict]]:
     """Train ``config`` into ``out_dir`` (see ``jaxogn.rundir`` for the layout).
 
@@ -81,33 +113,51 @@ def run(
         progress: show a progress bar (steps/s, ETA).
         on_record: called with every metrics record as it is written.
         stop_after: stop after this many chunks in total (tests of ``--resume``).
+        devices: shard the runs over this many devices (default: all visible).
+        sweep: hyperparameter -> values (``sweep.parse_sweep``): every point trains
+            in the same program into ``out_dir/<label>/``, side by side in
+            ``out_dir/sweep.md``.
 
     Returns:
-        (final train state, the metrics records of this call).
+        (final train state, padding included; the metrics records of this call, each
+        tagged with its point's label under 'sweep' when sweeping).
     """
-    trainer = make_train(config)
-    rundir = RunDir(out_dir, config, resume=resume, force=force)
+    distributed.initialize_distributed()
+    trainer = make_train(config, sweep=sweep, mesh=distributed.make_mesh(devices))
+    writer = distributed.is_writer()
+    if sweep is None:
+        outputs = [RunDir(out_dir, config, resume=resume, force=force, writer=writer)]
+        checkpoints, root = outputs[0].checkpoints, None
+    else:
+        root = SweepDir(out_dir, config, sweep, trainer.points, resume, force, writer)
+        outputs, checkpoints = root.runs, root.checkpoints
     state = trainer.init()
     start = 0
     if resume:
-        latest = rundir.latest_chunk()
+        latest = checkpoints.latest()
         if latest is not None:
-            state = rundir.restore_checkpoint(state, latest)
+            state = restore_state(trainer, checkpoints, latest)
             start = latest
-        rundir.truncate_after(start)
+        for out in outputs:
+            out.truncate_after(start)
     end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
+    layout = distributed.describe(trainer.mesh, trainer.num_runs, trainer.padded_runs)
+    if writer:
+        tqdm.write(f"[{config.method}] {layout}")
     bar = tqdm(
         total=config.total_steps,
         initial=start * config.chunk_steps,
         unit="step",
-        disable=not progress,
+        disable=not (progress and writer),
         dynamic_ncols=True,
         desc=config.method,
     )
     records = []
 
-    def emit(record):
-        rundir.log(record)
+    def emit(point: int, record):
+        outputs[point].log(record)
+        if sweep is not None:
+            record = {**record, "sweep": trainer.points[point][0]}
         records.append(record)
         if on_record is not None:
             on_record(record)
@@ -116,49 +166,94 @@ def run(
         t0 = time.perf_counter()
         run_chunk = trainer.chunk.lower(state).compile()
         evaluate = trainer.evaluate.lower(state).compile()
-        emit({"kind": "compile", "chunk": start, "seconds": time.perf_counter() - t0})
+        compiled = {
+            "kind": "compile",
+            "chunk": start,
+            "seconds": time.perf_counter() - t0,
+            "devices": trainer.mesh.size,
+            "processes": jax.process_count(),
+            "platform": trainer.mesh.devices.flat[0].platform,
+            "runs": trainer.num_runs,
+            "padded_runs": trainer.padded_runs,
+        }
+        for p in range(len(outputs)):
+            emit(p, compiled)
         for chunk in range(start + 1, end + 1):
             t0 = time.perf_counter()
             state, logs = run_chunk(state)
-            logs = jax.device_get(logs)
-            record = chunk_record(trainer, logs, chunk, time.perf_counter() - t0)
-            emit(record)
+            logs = distributed.fetch(logs)
+            seconds = time.perf_counter() - t0
+            for p in range(len(outputs)):
+                emit(p, chunk_record(trainer, _point(logs, trainer.point_runs(p)), chunk, seconds))
             bar.update(config.chunk_steps)
             bar.set_postfix(
-                steps_s=f"{record['steps_per_s']:.0f}",
-                ret=f"{np.mean(record['episode_return']):.1f}",
+                steps_s=f"{records[-1]['steps_per_s']:.0f}",
+                ret=f"{np.mean(logs['episode_return']):.1f}",
             )
             step = chunk * config.chunk_steps
             if chunk in config.eval_chunks:
-                results = evaluate(state)
-                rundir.save_eval(step, eval_arrays(trainer, results, step))
-                record = eval_record(trainer, results, chunk, step)
-                emit(record)
-                bar.write(
-                    f"[{config.method}] step {step}: SR {np.mean(record['sr']):.2f} "
-                    f"SPL {np.mean(record['spl']):.2f} DTS {np.mean(record['dts']):.3f} "
-                    f"return {np.mean(record['return']):.1f}"
-                )
+                results = distributed.fetch(evaluate(state))
+                for p, out in enumerate(outputs):
+                    mine = _point(results, trainer.point_runs(p))
+                    out.save_eval(step, eval_arrays(trainer, mine, step))
+                    record = eval_record(trainer, mine, chunk, step)
+                    emit(p, record)
+                    if writer:
+                        bar.write(
+                            f"[{out.method}] step {step}: SR {np.mean(record['sr']):.2f} "
+                            f"SPL {np.mean(record['spl']):.2f} DTS {np.mean(record['dts']):.3f} "
+                            f"return {np.mean(record['return']):.1f}"
+                        )
             if chunk % checkpoint_every == 0 or chunk == end:
-                rundir.save_checkpoint(chunk, state)
+                checkpoints.save(chunk, state)
+        if root is not None:
+            _write_summary(root, writer)
     finally:
         bar.close()
-        rundir.close()
+        for out in outputs:
+            out.close()
+        checkpoints.close()
     return state, records
 
 
-def restore(run_dir, chunk: int | None = None) -> tuple[Trainer, TrainState, int]:
-    """Load a run's config and its (latest) checkpoint: (trainer, state, chunk)."""
-    import json
+def _write_summary(root: SweepDir, writer: bool) -> None:
+    """sweep.md and sweep.csv from every point's metrics.jsonl; print the table."""
+    header, rows = sweeps.summary({out.label: out.records() for out in root.runs})
+    table = sweeps.markdown(header, rows)
+    root.write("sweep.md", f"# Sweep\n\nLast evaluation, mean +/- std over seeds.\n\n{table}")
+    root.write("sweep.csv", sweeps.csv(header, rows))
+    if writer:
+        tqdm.write(table.rstrip())
 
+
+def restore(
+    run_dir, chunk: int | None = None, *, devices: int | None = None
+) -> tuple[Trainer, TrainState, int]:
+    """Load a run's config and its (latest) checkpoint: (trainer, state, chunk).
+
+    ``run_dir`` is a run directory or one point of a sweep (``OUT/lr=0.0003``: its
+    seeds are taken from the sweep's shared checkpoint). The state is laid out over
+    ``devices`` devices (default: all visible), whatever the layout it was saved with.
+    """
     path = Path(run_dir)
-    saved = json.loads((path / "config.json").read_text())
-    config = TrainConfig.from_dict({k: v for k, v in saved.items() if k in TrainConfig().to_dict()})
-    trainer = make_train(config)
-    rundir = RunDir(path, config, resume=True, writer=False)
-    chunk = rundir.latest_chunk() if chunk is None else chunk
+    config = read_config(path / "config.json")
+    distributed.initialize_distributed()
+    trainer = make_train(config, mesh=distributed.make_mesh(devices))
+    if (path / "checkpoints").exists() or not (path.parent / SWEEP_FILE).exists():
+        checkpoints, runs = Checkpoints(path / "checkpoints"), None
+    else:
+        spec = read_sweep(path.parent)
+        if path.name not in spec["points"]:
+            raise FileNotFoundError(f"{path} is not a point of the sweep in {path.parent}")
+        p = spec["points"].index(path.name)
+        checkpoints = Checkpoints(path.parent / "checkpoints")
+        runs = range(p * config.num_seeds, (p + 1) * config.num_seeds)
+    chunk = checkpoints.latest() if chunk is None else chunk
     if chunk is None:
+        checkpoints.close()
         raise FileNotFoundError(f"{path} has no checkpoint")
-    state = rundir.restore_checkpoint(trainer.init(), chunk)
-    rundir.close()
+    try:
+        state = restore_state(trainer, checkpoints, chunk, runs)
+    finally:
+        checkpoints.close()
     return trainer, state, chunk

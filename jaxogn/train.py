@@ -13,6 +13,13 @@ seed's replay buffer, run the DQN target hook, and, when due, ``gradient_steps``
 updates. Seeds are a ``vmap`` axis of the state; the iteration counter is unbatched and
 shared, so every gate (learning starts, train frequency, policy delay, target copies)
 is a real ``lax.cond`` under ``vmap``.
+
+The run axis: ``make_train(config, sweep=..., mesh=...)`` trains every point of a
+hyperparameter sweep (``jaxogn.sweep``) times ``num_seeds`` seeds; run ``p * S + i`` is
+point p's seed i and uses ``split(PRNGKey(seed), S)[i]``, the key of seed i of the
+separate run. The axis is sharded over ``mesh`` (``jaxogn.distributed``) and padded to
+a multiple of its device count with runs of keys ``split(PRNGKey(seed), S + P)[S:]``;
+chunk logs and evaluation results hold the real runs only (replicated, for the host).
 """
 
 from __future__ import annotations
@@ -23,13 +30,17 @@ from functools import cached_property
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
+from jax.sharding import Mesh
 
-from jaxogn import replay, wrappers
+from jaxogn import distributed, replay, wrappers
 from jaxogn.agents import Agent, AgentState, make_agent
-from jaxogn.config import TrainConfig, validate
+from jaxogn.agents.base import HPARAMS, hparams_of
+from jaxogn.config import TrainConfig
 from jaxogn.env import EnvParams
 from jaxogn.evaluate import run_episodes
+from jaxogn.sweep import expand as sweep_points
 from jaxogn.task import make_task
 from jaxogn.wrappers import AutoResetState
 
@@ -50,7 +61,8 @@ class SeedState:
 
 @struct.dataclass
 class TrainState:
-    """All seeds (leading axis of ``seeds``) and the shared iteration counter."""
+    """All runs (leading axis of ``seeds``: sweep points x seeds, then padding) and the
+    shared iteration counter."""
 
     seeds: SeedState
     iteration: jnp.ndarray
@@ -82,17 +94,87 @@ def _masked_mean(values, mask, axis=0):
 
 @dataclass(frozen=True)
 class Trainer:
-    """Pure functions of one configuration (see module docstring)."""
+    """Pure functions of one configuration (see module docstring).
+
+    Attributes:
+        config: the configuration (``num_seeds`` seeds per sweep point).
+        env, agent: built from it (static).
+        points: (label, config) per sweep point; one unlabelled point without a sweep.
+        mesh: the devices of the run axis.
+    """
 
     config: TrainConfig
     env: EnvParams
     agent: Agent
+    points: tuple[tuple[str, TrainConfig], ...]
+    mesh: Mesh
+
+    # ---- the run axis -----------------------------------------------------------------
+    @property
+    def num_runs(self) -> int:
+        """Real runs: sweep points x seeds."""
+        return len(self.points) * self.config.num_seeds
+
+    @property
+    def padded_runs(self) -> int:
+        """Length of the run axis: ``num_runs`` up to a multiple of the device count."""
+        return distributed.padded(self.num_runs, self.mesh)
+
+    def point_runs(self, point: int) -> slice:
+        """The runs of sweep point ``point`` (its seeds in order)."""
+        s = self.config.num_seeds
+        return slice(point * s, (point + 1) * s)
+
+    def run_keys(self, key):
+        """Raw key data of every run (padded_runs, 2): seed i of each point uses
+        ``split(key, S)[i]``; padding runs ``split(key, S + P)[S:]``."""
+        s, pad = self.config.num_seeds, self.padded_runs - self.num_runs
+        keys = jnp.tile(jax.random.split(key, s), (len(self.points), 1))
+        return jnp.concatenate([keys, jax.random.split(key, s + pad)[s:]])
+
+    def run_hparams(self) -> dict[str, np.ndarray]:
+        """Every run's ``HPARAMS`` (padded_runs,) float32; padding takes point 0's."""
+        values = [hparams_of(c.agent, c.repr) for _, c in self.points]
+        per_run = [v for v in values for _ in range(self.config.num_seeds)]
+        per_run += [values[0]] * (self.padded_runs - self.num_runs)
+        return {n: np.asarray([v[n] for v in per_run], np.float32) for n in HPARAMS}
+
+    @property
+    def state_sharding(self) -> TrainState:
+        """Shardings of the state: runs split over the mesh, the counter replicated."""
+        return TrainState(
+            seeds=distributed.run_sharding(self.mesh),
+            iteration=distributed.replicated(self.mesh),
+        )
+
+    def abstract_state(self, runs: int | None = None) -> TrainState:
+        """Shapes, dtypes and shardings (``jax.ShapeDtypeStruct`` leaves) of this
+        trainer's state, or, given ``runs``, of a state of ``runs`` runs replicated on
+        every device (to restore a checkpoint saved with another layout)."""
+        shape = jax.eval_shape(self._init, jax.random.PRNGKey(0))
+        whole = distributed.replicated(self.mesh)
+        if runs is None:
+            runs, sharding = self.padded_runs, distributed.run_sharding(self.mesh)
+        else:
+            sharding = whole
+        seeds = jax.tree.map(
+            lambda x: jax.ShapeDtypeStruct((runs, *x.shape[1:]), x.dtype, sharding=sharding),
+            shape.seeds,
+        )
+        iteration = jax.ShapeDtypeStruct((), shape.iteration.dtype, sharding=whole)
+        return TrainState(seeds=seeds, iteration=iteration)
+
+    def _real(self, tree):
+        """The real runs of a run-axis pytree, replicated (small outputs for the host)."""
+        tree = jax.tree.map(lambda x: x[: self.num_runs], tree)
+        return jax.lax.with_sharding_constraint(tree, distributed.replicated(self.mesh))
 
     # ---- initialisation -------------------------------------------------------------
-    def init_seed(self, key) -> SeedState:
-        """A fresh run of one seed from raw key data ``key`` (2,) uint32."""
+    def init_seed(self, key, hparams: dict | None = None) -> SeedState:
+        """A fresh run of one seed from raw key data ``key`` (2,) uint32 with its
+        ``HPARAMS`` (default: the config's)."""
         k_agent, k_env, k_run = jax.random.split(key, 3)
-        agent = self.agent.init(k_agent)
+        agent = self.agent.init(k_agent, hparams)
         obs, env_state = jax.vmap(wrappers.reset, in_axes=(0, None))(
             jax.random.split(k_env, self.config.num_envs), self.env
         )
@@ -103,12 +185,13 @@ class Trainer:
         return SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=k_run)
 
     def _init(self, key) -> TrainState:
-        seeds = jax.vmap(self.init_seed)(jax.random.split(key, self.config.num_seeds))
-        return TrainState(seeds=seeds, iteration=jnp.zeros((), jnp.int32))
+        seeds = jax.vmap(self.init_seed)(self.run_keys(key), self.run_hparams())
+        state = TrainState(seeds=seeds, iteration=jnp.zeros((), jnp.int32))
+        return jax.lax.with_sharding_constraint(state, self.state_sharding)
 
     def init(self, key=None) -> TrainState:
-        """Every seed's fresh run (jitted); seed ``i`` uses ``split(key)[i]`` with
-        ``key = PRNGKey(config.seed)`` by default."""
+        """Every run's fresh state (jitted, created sharded); seed ``i`` of each point
+        uses ``split(key, num_seeds)[i]`` with ``key = PRNGKey(config.seed)`` by default."""
         key = jax.random.PRNGKey(self.config.seed) if key is None else key
         return self._jit_init(key)
 
@@ -189,14 +272,18 @@ class Trainer:
         iters = state.iteration + jnp.arange(self.config.iterations_per_chunk)
         seeds, out = jax.lax.scan(step, state.seeds, iters)
         updated = out["updated"]
+        end = iters[-1] + 1
         logs = {
             "losses": jax.tree.map(lambda x: _masked_mean(x, updated), out["losses"]),
-            "updates": jnp.sum(out["updated"][:, 0]) * self.config.agent.gradient_steps,
             "episodes": jnp.sum(out["done"], axis=(0, 2)),
             "episode_return": _masked_mean(out["episode_return"], out["done"], (0, 2)),
             "episode_success": _masked_mean(out["episode_success"], out["done"], (0, 2)),
         }
-        return TrainState(seeds=seeds, iteration=iters[-1] + 1), logs
+        logs = self._real(logs)
+        logs["updates"] = updates_before(self.config, end) - updates_before(
+            self.config, state.iteration
+        )
+        return TrainState(seeds=seeds, iteration=end), logs
 
     # ---- evaluation ---------------------------------------------------------------------
     def _evaluate(self, state: TrainState) -> dict:
@@ -209,7 +296,23 @@ class Trainer:
             key = jax.random.fold_in(seed.key, state.iteration)
             return run_episodes(self.env, policy, key, self.config.eval_trials)
 
-        return jax.vmap(one)(state.seeds)
+        return self._real(jax.vmap(one)(state.seeds))
+
+    # ---- selecting runs (resume on another layout, one point of a sweep) ----------------
+    def _take_runs(self, state: TrainState, runs: tuple[int, ...]) -> TrainState:
+        index = np.asarray(runs + runs[:1] * (self.padded_runs - len(runs)))
+        return TrainState(
+            seeds=jax.tree.map(lambda x: x[index], state.seeds), iteration=state.iteration
+        )
+
+    def take_runs(self, state: TrainState, runs) -> TrainState:
+        """This trainer's state from runs ``runs`` (its ``num_runs`` real runs, in order)
+        of a state of any layout; padding runs are copies of the first."""
+        runs = tuple(int(r) for r in runs)
+        if len(runs) != self.num_runs:
+            raise ValueError(f"take_runs needs {self.num_runs} runs, got {len(runs)}")
+        fn = jax.jit(self._take_runs, static_argnums=1, out_shardings=self.state_sharding)
+        return fn(state, runs)
 
     # ---- the whole run as one pure function ----------------------------------------------
     def train(self, key=None) -> tuple[TrainState, dict, list[dict]]:
@@ -232,25 +335,37 @@ class Trainer:
     # ---- jitted entry points (compiled once per trainer) ---------------------------------
     @cached_property
     def _jit_init(self):
-        return jax.jit(self._init)
+        return jax.jit(self._init, out_shardings=self.state_sharding)
 
     @cached_property
     def chunk(self):
-        """Jitted ``_chunk`` (donates the state on accelerators)."""
+        """Jitted ``_chunk``: the state keeps its sharding, the logs are replicated
+        (donates the state on accelerators)."""
         donate = (0,) if jax.default_backend() != "cpu" else ()
-        return jax.jit(self._chunk, donate_argnums=donate)
+        shardings = (self.state_sharding, distributed.replicated(self.mesh))
+        return jax.jit(self._chunk, donate_argnums=donate, out_shardings=shardings)
 
     @cached_property
     def evaluate(self):
-        """Jitted ``_evaluate``."""
-        return jax.jit(self._evaluate)
+        """Jitted ``_evaluate`` (results of the real runs, replicated)."""
+        return jax.jit(self._evaluate, out_shardings=distributed.replicated(self.mesh))
 
 
-def make_train(config: TrainConfig) -> Trainer:
-    """Validate ``config`` and build the trainer (no compilation happens here)."""
-    validate(config)
+def make_train(
+    config: TrainConfig, *, sweep: dict[str, list[float]] | None = None, mesh: Mesh | None = None
+) -> Trainer:
+    """Validate ``config`` (and every point of ``sweep``, see ``jaxogn.sweep``) and build
+    the trainer (no compilation happens here).
+
+    Args:
+        sweep: hyperparameter name -> values, trained side by side in one program.
+        mesh: devices of the run axis (``distributed.make_mesh``); default: the default
+            device alone.
+    """
+    points = sweep_points(config, sweep)
     params = env_params(config)
     agent = make_agent(
         config.agent, config.repr, params.obs_dim, params.action_dim, config.num_envs
     )
-    return Trainer(config=config, env=params, agent=agent)
+    mesh = distributed.default_mesh() if mesh is None else mesh
+    return Trainer(config=config, env=params, agent=agent, points=points, mesh=mesh)

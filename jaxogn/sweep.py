@@ -1,0 +1,143 @@
+"""Hyperparameter sweeps: values x seeds as one run axis of one compiled program.
+
+    sweep = parse_sweep("lr=1e-4,3e-4,1e-3")      # {'lr': [0.0001, 0.0003, 0.001]}
+    points = expand(config, sweep)                # ((label, config), ...) per value
+
+The sweepable values (``SWEEPABLE``) are the per-run hyperparameters of
+``jaxogn.agents.base.HPARAMS``: they live in each run's ``AgentState.hparams``, so
+configs that differ only in them share shapes and code. Several names form their
+Cartesian product, in the order given. Run (point p, seed i) uses the key of seed i
+of the separate run of point p's config, so each point trains exactly as that run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+
+from jaxogn.agents.base import HPARAMS
+from jaxogn.config import ConfigError, TrainConfig, validate
+
+SWEEPABLE = tuple(HPARAMS)
+_USAGE = f"expected NAME=V1,V2,... with NAME one of {', '.join(SWEEPABLE)}"
+
+
+def parse_sweep(text: str) -> dict[str, list[float]]:
+    """``'lr=1e-4,3e-4'`` -> ``{'lr': [0.0001, 0.0003]}``; several names separated by
+    ``;`` or spaces (``'lr=1e-4,3e-4;tau=0.005,0.01'``). Raises ``ConfigError`` with a
+    one-line reason (unknown name, not a number, repeated name or value, non-finite).
+    Ranges (e.g. lr > 0) are checked against the config by ``expand``."""
+    groups = [g for g in text.replace(";", " ").split() if g]
+    if not groups:
+        raise ConfigError(f"empty sweep; {_USAGE}")
+    sweep: dict[str, list[float]] = {}
+    for group in groups:
+        name, sep, values = group.partition("=")
+        if not sep:
+            raise ConfigError(f"sweep {group!r}: {_USAGE}")
+        if name not in SWEEPABLE:
+            raise ConfigError(f"cannot sweep {name!r}; sweepable: {', '.join(SWEEPABLE)}")
+        if name in sweep:
+            raise ConfigError(f"sweep names {name!r} twice")
+        sweep[name] = [_number(name, v) for v in values.split(",")]
+    check_sweep(sweep)
+    return sweep
+
+
+def _number(name: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigError(f"sweep {name}: {text!r} is not a number") from None
+
+
+def check_sweep(sweep: dict) -> None:
+    """Names, and finite, distinct values (``ConfigError``, one line)."""
+    if not isinstance(sweep, dict) or not sweep:
+        raise ConfigError(f"empty sweep; {_USAGE}")
+    for name, values in sweep.items():
+        if name not in SWEEPABLE:
+            raise ConfigError(f"cannot sweep {name!r}; sweepable: {', '.join(SWEEPABLE)}")
+        if not values:
+            raise ConfigError(f"sweep {name} has no values")
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"sweep {name}: values must be finite numbers, got {v!r}")
+        if len(set(values)) != len(values):
+            raise ConfigError(f"sweep {name} lists a value twice: {list(values)}")
+
+
+def label(values: dict[str, float]) -> str:
+    """Point name (also its run directory): ``'lr=0.0003'``, ``'lr=0.0003,tau=0.01'``."""
+    return ",".join(f"{name}={float(v)!r}" for name, v in values.items())
+
+
+def with_values(config: TrainConfig, values: dict[str, float]) -> TrainConfig:
+    """``config`` with the sweepable fields ``values`` replaced."""
+    changes: dict[str, dict] = {"agent": {}, "repr": {}}
+    for name, v in values.items():
+        section, field = HPARAMS[name]
+        changes[section][field] = float(v)
+    return dataclasses.replace(
+        config,
+        agent=dataclasses.replace(config.agent, **changes["agent"]),
+        repr=dataclasses.replace(config.repr, **changes["repr"]),
+    )
+
+
+def expand(config: TrainConfig, sweep: dict | None) -> tuple[tuple[str, TrainConfig], ...]:
+    """The points of ``sweep`` over ``config``: (label, config) each, Cartesian product
+    in the given order; ``(('', config),)`` without a sweep. Every point's config is
+    validated (``ConfigError``: ``'sweep lr=-0.1: lr must be > 0, got -0.1'``)."""
+    if sweep is None:
+        return (("", validate(config)),)
+    check_sweep(sweep)
+    if config.repr.kind == "none" and (used := [n for n in sweep if HPARAMS[n][0] == "repr"]):
+        raise ConfigError(f"sweeping {', '.join(used)} needs a representation (repr is 'none')")
+    points = []
+    for combo in itertools.product(*sweep.values()):
+        values = dict(zip(sweep, combo, strict=True))
+        name = label(values)
+        if values.get("repr_coef", 0.0) < 0:
+            raise ConfigError(f"sweep {name}: repr_coef must be >= 0")
+        try:
+            points.append((name, validate(with_values(config, values))))
+        except ConfigError as e:
+            raise ConfigError(f"sweep {name}: {e}") from None
+    return tuple(points)
+
+
+def summary(runs: dict[str, list[dict]]) -> tuple[list[str], list[list[str]]]:
+    """Side-by-side table of a sweep: point -> its metrics records (metrics.jsonl).
+
+    One row per point: the last evaluation's SR, SPL, DTS and return, and the last
+    chunk's training episode return, each mean +/- std over seeds ('-' before any).
+    """
+    header = ["point", "step", "SR", "SPL", "DTS", "return", "train return"]
+    rows = []
+    for name, records in runs.items():
+        evals = [r for r in records if r["kind"] == "eval"]
+        chunks = [r for r in records if r["kind"] == "chunk"]
+        last = evals[-1] if evals else None
+        row = [name, str(last["step"]) if last else "-"]
+        row += [_mean_std(last[k]) if last else "-" for k in ("sr", "spl", "dts", "return")]
+        row.append(_mean_std(chunks[-1]["episode_return"]) if chunks else "-")
+        rows.append(row)
+    return header, rows
+
+
+def _mean_std(values) -> str:
+    v = np.asarray(values, float)
+    return f"{np.mean(v):.3f} +/- {np.std(v):.3f}"
+
+
+def markdown(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+
+
+def csv(header: list[str], rows: list[list[str]]) -> str:
+    return "\n".join(",".join(f'"{c}"' for c in r) for r in [header, *rows]) + "\n"

@@ -1,0 +1,221 @@
+"""Hyperparameter sweeps: parsing and validation, every point in one compiled program,
+equal to the separate runs, and outputs that ``jaxogn eval`` and ``report`` read.
+
+Points train side by side in one program of 6 runs while a separate run has 2, so
+XLA:CPU rounds some float32 reductions differently (see ``multidevice_checks.py``);
+metrics are compared after 100 updates within ``CLOSE``, and every comparison also
+checks that the tolerance tells the points apart.
+"""
+
+import dataclasses
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from jaxogn import cli, runner
+from jaxogn.config import ConfigError, make_config
+from jaxogn.report import load_run
+from jaxogn.rundir import RunDirError, read_config, read_sweep
+from jaxogn.sweep import SWEEPABLE, expand, parse_sweep
+from jaxogn.train import TRACE_COUNTS, make_train
+
+TINY = dict(
+    num_seeds=2,
+    total_steps=200,
+    chunk_steps=100,
+    learning_starts=100,
+    buffer_capacity=256,
+    eval_chunks=(2,),
+    eval_trials=1,
+    task={"targets": [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]], "episode_time": 3.0},
+)
+CLOSE = dict(rtol=1e-3, atol=1e-3)
+#: Three learning rates, each with gamma 0.9 (a value held in the agent state).
+SWEEP = {"lr": [1e-4, 1e-3, 3e-3], "gamma": [0.9]}
+POINTS = ("lr=0.0001,gamma=0.9", "lr=0.001,gamma=0.9", "lr=0.003,gamma=0.9")
+
+
+def lines(path):
+    return [json.loads(x) for x in (path / "metrics.jsonl").read_text().splitlines()]
+
+
+def deterministic(records):
+    drop = ("seconds", "steps_per_s", "updates_per_s")
+    return [
+        {k: v for k, v in r.items() if k not in drop} for r in records if r["kind"] != "compile"
+    ]
+
+
+def per_seed(records):
+    """Every per-seed value of the records (chunk losses and stats, evaluation metrics
+    overall and per target) in a fixed order, one row per seed: (seeds, n)."""
+    columns = []
+    for r in records:
+        for k in sorted(r):
+            v = r[k]
+            for x in [v[n] for n in sorted(v)] if isinstance(v, dict) else [v]:
+                if isinstance(x, list):
+                    columns.append(np.asarray(x, float).reshape(len(x), -1))
+    return np.concatenate(columns, axis=1)
+
+
+# ---- parsing and validation (no compilation) ----------------------------------------
+def test_parse_sweep():
+    assert parse_sweep("lr=1e-4,3e-4,1e-3") == {"lr": [1e-4, 3e-4, 1e-3]}
+    assert parse_sweep("lr=1e-4,3e-4;tau=0.005 repr_coef=0,2") == {
+        "lr": [1e-4, 3e-4],
+        "tau": [0.005],
+        "repr_coef": [0.0, 2.0],
+    }
+    assert SWEEPABLE == ("lr", "repr_lr", "tau", "repr_tau", "repr_coef", "gamma")
+
+
+@pytest.mark.parametrize(
+    "text,reason",
+    [
+        ("", "empty sweep; expected NAME=V1,V2,..."),
+        ("lr", "expected NAME=V1,V2,... with NAME one of lr, repr_lr, tau"),
+        ("beta=1", "cannot sweep 'beta'; sweepable: lr, repr_lr, tau, repr_tau, repr_coef, gamma"),
+        ("lr=1e-4,fast", "sweep lr: 'fast' is not a number"),
+        ("lr=1e-4,,1e-3", "sweep lr: '' is not a number"),
+        ("lr=1e-4;lr=1e-3", "sweep names 'lr' twice"),
+        ("lr=1e-4,1e-4", "sweep lr lists a value twice"),
+        ("tau=nan", "sweep tau: values must be finite numbers"),
+    ],
+)
+def test_parse_sweep_errors_are_one_line(text, reason):
+    with pytest.raises(ConfigError) as e:
+        parse_sweep(text)
+    assert reason in str(e.value) and "\n" not in str(e.value)
+
+
+def test_expand_is_the_product_of_validated_points():
+    cfg = make_config("sac", "amelpred-sto", "smoke")
+    points = expand(cfg, {"lr": [1e-4, 1e-3], "repr_tau": [0.99, 0.995]})
+    assert [name for name, _ in points] == [
+        "lr=0.0001,repr_tau=0.99",
+        "lr=0.0001,repr_tau=0.995",
+        "lr=0.001,repr_tau=0.99",
+        "lr=0.001,repr_tau=0.995",
+    ]
+    _, third = points[2]
+    assert third.agent.lr == 1e-3 and third.repr.tau == 0.99
+    unchanged = dataclasses.replace(
+        third,
+        agent=dataclasses.replace(third.agent, lr=cfg.agent.lr),
+        repr=dataclasses.replace(third.repr, tau=cfg.repr.tau),
+    )
+    assert unchanged == cfg
+    assert expand(cfg, None) == (("", cfg),)
+
+
+@pytest.mark.parametrize(
+    "algo,repr_kind,sweep,reason",
+    [
+        ("td3", "none", {"lr": [1e-3, -0.1]}, "sweep lr=-0.1: lr must be > 0, got -0.1"),
+        ("td3", "none", {"tau": [1.5]}, "sweep tau=1.5: tau must be in (0, 1], got 1.5"),
+        ("dqn", "none", {"gamma": [0.0]}, "sweep gamma=0.0: gamma must be in (0, 1]"),
+        ("td3", "none", {"repr_lr": [1e-3]}, "sweeping repr_lr needs a representation"),
+        ("sac", "spr", {"repr_coef": [-1.0]}, "sweep repr_coef=-1.0: repr_coef must be >= 0"),
+        ("sac", "spr", {"repr_tau": [0.0]}, "repr tau must be in (0, 1]"),
+    ],
+)
+def test_bad_sweeps_fail_before_compiling_or_writing(algo, repr_kind, sweep, reason, tmp_path):
+    cfg = make_config(algo, repr_kind, "smoke")
+    before = dict(TRACE_COUNTS)
+    for attempt in (
+        lambda: make_train(cfg, sweep=sweep),
+        lambda: runner.run(cfg, tmp_path / "out", sweep=sweep, progress=False),
+    ):
+        with pytest.raises(ConfigError) as e:
+            attempt()
+        assert reason in str(e.value) and "\n" not in str(e.value)
+    assert dict(TRACE_COUNTS) == before
+    assert not (tmp_path / "out").exists()
+
+
+# ---- one program for every point == the separate runs --------------------------------
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The sweep in one program, and each point as its own run (same seeds)."""
+    cfg = make_config("td3", "none", "smoke", **TINY)
+    root = tmp_path_factory.mktemp("sweep")
+    state, records = runner.run(cfg, root / "sweep", sweep=SWEEP, progress=False)
+    separate = {}
+    for name, lr in zip(POINTS, SWEEP["lr"], strict=True):
+        point = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, lr=lr, gamma=0.9))
+        runner.run(point, root / name, progress=False)
+        separate[name] = point
+    return cfg, root, state, records, separate
+
+
+def test_sweep_equals_separate_runs_value_for_value(swept):
+    _, root, state, _, separate = swept
+    np.testing.assert_array_equal(
+        state.seeds.agent.hparams["lr"], np.float32([1e-4, 1e-4, 1e-3, 1e-3, 3e-3, 3e-3])
+    )
+    np.testing.assert_array_equal(state.seeds.agent.hparams["gamma"], np.float32([0.9] * 6))
+    for name in POINTS:
+        assert read_config(root / "sweep" / name / "config.json") == separate[name]
+        mine, alone = deterministic(lines(root / "sweep" / name)), deterministic(lines(root / name))
+        assert [sorted(r) for r in mine] == [sorted(r) for r in alone]
+        np.testing.assert_allclose(per_seed(mine), per_seed(alone), **CLOSE)
+        for k in ("return", "final_distance", "path_length"):
+            np.testing.assert_allclose(
+                np.load(root / "sweep" / name / "eval" / "step_0000200.npz")[k],
+                np.load(root / name / "eval" / "step_0000200.npz")[k],
+                **CLOSE,
+            )
+    # the tolerance tells the learning rates apart
+    first = per_seed(deterministic(lines(root / "sweep" / POINTS[0])))
+    assert not np.allclose(first, per_seed(deterministic(lines(root / POINTS[2]))), **CLOSE)
+
+
+def test_sweep_outputs_side_by_side(swept, capsys):
+    cfg, root, _, records, _ = swept
+    out = root / "sweep"
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [*POINTS, "checkpoints", "sweep.json", "sweep.md", "sweep.csv"]
+    )
+    spec = read_sweep(out)
+    assert spec["points"] == list(POINTS) and spec["config"] == cfg
+    assert spec["sweep"] == {"lr": [1e-4, 1e-3, 3e-3], "gamma": [0.9]}
+    table = (out / "sweep.md").read_text()
+    for name in POINTS:
+        evals = [r for r in lines(out / name) if r["kind"] == "eval"]
+        sr, ret = np.asarray(evals[-1]["sr"]), np.asarray(evals[-1]["return"])
+        row = f"| {name} | 200 | {np.mean(sr):.3f} +/- {np.std(sr):.3f} |"
+        assert row in table and f"{np.mean(ret):.3f} +/- {np.std(ret):.3f}" in table
+    assert len((out / "sweep.csv").read_text().splitlines()) == 1 + len(POINTS)
+    assert {r["sweep"] for r in records} == set(POINTS)
+    runs = [load_run(out / name) for name in POINTS]
+    assert len({r.method for r in runs}) == 3 and runs[0].method == f"TD3 {POINTS[0]}"
+    assert all(r.mean_returns.shape == (2, 2, 1) for r in runs)
+
+
+def test_eval_restores_one_point_of_the_sweep(swept, capsys):
+    _, root, _, _, separate = swept
+    point = root / "sweep" / POINTS[1]
+    trainer, state, chunk = runner.restore(point)
+    assert trainer.config == separate[POINTS[1]] and chunk == 2
+    np.testing.assert_array_equal(state.seeds.agent.hparams["lr"], np.float32([1e-3, 1e-3]))
+    record = runner.eval_record(trainer, jax.device_get(trainer.evaluate(state)), chunk, 200)
+    saved = [r for r in lines(point) if r["kind"] == "eval"][-1]
+    for k in ("sr", "spl", "dts", "return"):
+        np.testing.assert_allclose(record[k], saved[k], **CLOSE)
+    assert cli.main(["eval", str(point)]) == 0
+    assert f"@ step 200: SR {np.mean(saved['sr']):.3f}" in capsys.readouterr().out
+
+
+def test_existing_sweep_is_never_overwritten(swept):
+    cfg, root, _, _, _ = swept
+    before = (root / "sweep" / POINTS[0] / "metrics.jsonl").read_text()
+    with pytest.raises(RunDirError, match="already holds a run"):
+        runner.run(cfg, root / "sweep", sweep=SWEEP, progress=False)
+    with pytest.raises(RunDirError, match="same config and sweep"):
+        runner.run(cfg, root / "sweep", sweep={"lr": [1e-4]}, progress=False, resume=True)
+    with pytest.raises(RunDirError, match="holds a single run, not a sweep"):
+        runner.run(cfg, root / POINTS[0], sweep=SWEEP, progress=False, resume=True)
+    assert (root / "sweep" / POINTS[0] / "metrics.jsonl").read_text() == before
