@@ -93,6 +93,12 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
     p.add_argument(
         "--checkpoint-every", type=_positive_int, default=5, help="chunks between checkpoints"
     )
+    p.add_argument(
+        "--devices",
+        type=_positive_int,
+        default=None,
+        help="devices to shard the seeds over (default: all visible)",
+    )
     p.add_argument("--resume", action="store_true", help="continue an existing run")
     p.add_argument("--force", action="store_true", help="overwrite an existing run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -135,8 +141,10 @@ def default_run_dir(config) -> Path:
 
 def cmd_train(args) -> int:
     from jaxogn import runner
+    from jaxogn.sweep import parse_sweep
 
     config = config_from_args(args, args.algo, args.repr, args.obs)
+    sweep = parse_sweep(args.sweep) if args.sweep else None
     out = Path(args.out) if args.out else default_run_dir(config)
     _, records = runner.run(
         config,
@@ -145,9 +153,11 @@ def cmd_train(args) -> int:
         force=args.force,
         checkpoint_every=args.checkpoint_every,
         progress=not args.no_progress,
+        devices=args.devices,
+        sweep=sweep,
     )
     evals = [r for r in records if r["kind"] == "eval"]
-    if evals:
+    if evals and sweep is None:
         print(format_eval(config.method, evals[-1]))
     print(f"run directory: {out}")
     return 0
@@ -174,7 +184,7 @@ def cmd_eval(args) -> int:
         chunk, path = int(path.name), path.parent.parent
     if not (path / "config.json").exists():
         raise UsageError(f"{args.checkpoint}: not a run directory or checkpoint (no config.json)")
-    trainer, state, chunk = runner.restore(path, chunk)
+    trainer, state, chunk = runner.restore(path, chunk, devices=args.devices)
     if args.trials is not None:
         import dataclasses
 
@@ -201,11 +211,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train one configuration (all seeds at once)")
     add_config_flags(p)
     p.add_argument("--out", default=None, help="run directory (default: runs/<method>-<preset>)")
+    p.add_argument(
+        "--sweep",
+        default=None,
+        metavar="NAME=V1,V2,...[;NAME=...]",
+        help="train every value of lr, repr_lr, tau, repr_tau, repr_coef or gamma "
+        "in one compiled program, a run directory per value",
+    )
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("eval", help="evaluate a checkpoint with the 24 x trials protocol")
     p.add_argument("checkpoint", help="run directory (latest checkpoint) or RUN/checkpoints/N")
     p.add_argument("--trials", type=_positive_int, default=None)
+    p.add_argument("--devices", type=_positive_int, default=None)
     p.add_argument("--out", default=None, help="write the per-episode arrays to this .npz")
     p.set_defaults(func=cmd_eval)
 
@@ -241,6 +259,9 @@ def _delegated_main(module: str):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from jaxogn.distributed import initialize_distributed
+
+    initialize_distributed()  # multi-host when the standard variables are set
     argv = sys.argv[1:] if argv is None else list(argv)
     delegated = {name: module for name, module, _ in DELEGATED}
     if argv and argv[0] in delegated:

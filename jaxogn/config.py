@@ -299,6 +299,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for name, value in {"gamma": a.gamma, "tau": a.tau, "repr tau": r.tau}.items():
         if not 0 < value <= 1:
             raise ConfigError(f"{name} must be in (0, 1], got {value}")
+    if r.coef < 0:
+        raise ConfigError(f"representation loss weight (coef) must be >= 0, got {r.coef}")
     if cfg.learning_starts < 0:
         raise ConfigError(f"learning_starts must be >= 0, got {cfg.learning_starts}")
     if cfg.learning_starts > cfg.total_steps:

@@ -81,8 +81,11 @@ def run_grid(
     report: bool = True,
     reps: int = 2000,
     log=print,
+    devices: int | None = None,
 ) -> Path | None:
     """Train every config into ``out/<method>/`` and write ``out/report/``.
+
+    Each configuration's seeds are sharded over ``devices`` devices (default: all).
 
     Returns the path of report.md (None when ``report`` is False).
     """
@@ -111,7 +114,9 @@ def run_grid(
             continue
         log(f"[grid {i}/{len(configs)}] {config.method}{eta}")
         t0 = time.perf_counter()
-        runner.run(config, run, resume=(run / "config.json").exists(), progress=progress)
+        runner.run(
+            config, run, resume=(run / "config.json").exists(), progress=progress, devices=devices
+        )
         done_times.append(time.perf_counter() - t0)
     log(f"[grid] {len(configs)} configurations in {time.perf_counter() - started:.0f} s")
     if not report:
@@ -134,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     for flag, (_, kind) in RUN_FLAGS.items():
         p.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument("--devices", type=int, default=None, help="devices (default: all visible)")
     p.add_argument("--no-report", action="store_true")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true")
