@@ -138,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", default=None, help="comma-separated methods, e.g. td3,sac-tc")
     for flag, (_, kind) in RUN_FLAGS.items():
         p.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
+    p.add_argument("--eval-chunks", default=None, help="comma-separated chunks to evaluate")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
     p.add_argument("--devices", type=int, default=None, help="devices (default: all visible)")
     p.add_argument("--no-report", action="store_true")
@@ -150,6 +151,15 @@ def main(argv: list[str] | None = None) -> int:
         for flag, (field, _) in RUN_FLAGS.items()
         if getattr(args, flag) is not None
     }
+    if args.eval_chunks:
+        try:
+            overrides["eval_chunks"] = tuple(int(c) for c in args.eval_chunks.split(",") if c)
+        except ValueError:
+            print(
+                f"jaxogn grid: error: --eval-chunks must be integers, got {args.eval_chunks!r}",
+                file=sys.stderr,
+            )
+            return 2
     try:
         configs = grid_configs(
             args.preset, args.only.split(",") if args.only else None, **overrides
