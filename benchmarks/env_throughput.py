@@ -91,19 +91,32 @@ def measure(backend: str, num_envs: int, steps: int, repeats: int, unroll) -> di
     }
 
 
+def predict_seconds(rows: list[dict], num_envs: int) -> float:
+    """Seconds per call at ``num_envs``: linear from the origin through the last point, or,
+    with two points, the last time plus their marginal cost per env (a small call on an
+    accelerator is all launch latency, so scaling it linearly overestimates by orders of
+    magnitude)."""
+    last = rows[-1]
+    if len(rows) == 1:
+        return last["median_s"] * num_envs / last["num_envs"]
+    prev = rows[-2]
+    slope = max(last["median_s"] - prev["median_s"], 0.0) / (last["num_envs"] - prev["num_envs"])
+    return last["median_s"] + slope * (num_envs - last["num_envs"])
+
+
 def run_backend(
     backend: str, sizes, steps: int, repeats: int, max_seconds: float, unroll, budget=None
 ):
-    """Every size in increasing order, stopping before a point predicted (linearly from the
-    last one) to take longer than ``max_seconds`` per call, or (with a ``Budget``) to
-    overrun it with its compile and calls, or when memory runs out."""
+    """Every size in increasing order (the first two always run), stopping before a point
+    predicted (``predict_seconds``) to take longer than ``max_seconds`` per call, or (with
+    a ``Budget``) to overrun it with its compile and calls, or when memory runs out."""
     budget = budget or Budget()
     rows, notes = [], []
     for i, num_envs in enumerate(sorted(sizes)):
         if rows:
             last = rows[-1]
-            predicted = last["median_s"] * num_envs / last["num_envs"]
-            if predicted > max_seconds:
+            predicted = predict_seconds(rows, num_envs)
+            if predicted > max_seconds and len(rows) > 1:
                 skipped = ", ".join(f"{n:,}" for n in sorted(sizes)[i:])
                 notes.append(
                     f"{backend}: stopped before {skipped} envs (predicted {predicted:.0f} s "

@@ -121,7 +121,7 @@ def update_only(trainer, iters):
     return timed(run, seeds.agent, jax.random.PRNGKey(3))
 
 
-def chunk(trainer, iters):
+def chunk(trainer, iters, unroll=None, unroll_periods=False):
     cfg = dataclasses.replace(
         trainer.config,
         chunk_steps=iters,
@@ -130,7 +130,9 @@ def chunk(trainer, iters):
         eval_chunks=(2,),
     )
     t = make_train(cfg)
-    t = dataclasses.replace(t, env=trainer.env)
+    t = dataclasses.replace(
+        t, env=trainer.env.replace(unroll=unroll, unroll_periods=unroll_periods)
+    )
     state = t.init()
     return timed(t._chunk, state)
 
@@ -152,10 +154,16 @@ def main(argv=None) -> int:
     p.add_argument("--methods", default="td3:none,td3:amelpred-sto")
     p.add_argument("--variants", default="loop,substeps,all")
     p.add_argument("--parts", default="env,update,chunk")
+    p.add_argument("--chunk-variants", default="auto", help="env variants of the chunk")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     rows, results = [], []
-    variants = {"loop": (False, False), "substeps": (True, False), "all": (True, True)}
+    variants = {
+        "auto": (None, False),
+        "loop": (False, False),
+        "substeps": (True, False),
+        "all": (True, True),
+    }
     base = make_train(make_config("td3", "none", "paper", num_seeds=args.seeds))
     parts = set(args.parts.split(","))
     for name in args.variants.split(",") if "env" in parts else ():
@@ -169,23 +177,29 @@ def main(argv=None) -> int:
     for method in args.methods.split(","):
         algo, rep = method.split(":")
         trainer = make_train(make_config(algo, rep, "paper", num_seeds=args.seeds))
-        for part, measure in (("update", update_only), ("chunk", chunk)):
+        jobs = [("update", "", lambda t=trainer: update_only(t, args.iters))]
+        jobs += [
+            ("chunk", v, lambda t=trainer, v=v: chunk(t, args.iters, *variants[v]))
+            for v in args.chunk_variants.split(",")
+        ]
+        for part, variant, measure in jobs:
             if part not in parts:
                 continue
-            c, run_s, compiled = measure(trainer, args.iters)
+            c, run_s, compiled = measure()
             per = run_s / args.iters * 1e6
             kernels = count_kernels(compiled.as_text())
             results.append(
                 {
                     "part": part,
                     "method": method,
+                    "variant": variant,
                     "compile_s": c,
                     "us_per_iter": per,
                     "kernels": kernels,
                     "paper_protocol_s": per * 1e-6 * 450_000,
                 }
             )
-            rows.append(_row(part, method, c, per, kernels))
+            rows.append(_row(part, f"{method} {variant}".strip(), c, per, kernels))
     columns = [
         ("part", "part", "s"),
         ("variant", "variant", "s"),

@@ -118,6 +118,7 @@ def run_grid(
             config, run, resume=(run / "config.json").exists(), progress=progress, devices=devices
         )
         done_times.append(time.perf_counter() - t0)
+        log(f"[grid {i}/{len(configs)}] {config.method}: {done_times[-1]:.1f} s")
     log(f"[grid] {len(configs)} configurations in {time.perf_counter() - started:.0f} s")
     if not report:
         return None

@@ -14,6 +14,7 @@ import pytest
 from benchmarks import __main__ as suite
 from benchmarks import peers, policy_latency, train_throughput
 from benchmarks.common import Budget
+from benchmarks.env_throughput import predict_seconds
 
 STAGE_FILES = ("env.json", "train.json", "eval.json", "latency.json", "peers.json")
 MACHINE_KEYS = {"device", "platform", "jax", "commit", "cpu", "date_utc"}
@@ -212,3 +213,14 @@ def test_device_protocol_is_skipped_when_even_the_fewest_steps_do_not_fit():
     # 2 500 steps x 0.01 s + 12 s = 37 s > 30 s
     assert any(n.startswith("protocol at 2,500 steps: skipped") for n in train["notes"])
     assert train["config"]["protocol_methods"] == []
+
+
+def test_env_time_prediction_uses_marginal_cost():
+    one = [{"num_envs": 1, "median_s": 0.076}]
+    assert predict_seconds(one, 1024) == pytest.approx(0.076 * 1024)
+    # a flat launch-bound start: 0.1 s at 1 env, 0.2 s at 1 001 -> 1e-4 s per extra env
+    two = [{"num_envs": 1, "median_s": 0.1}, {"num_envs": 1001, "median_s": 0.2}]
+    assert predict_seconds(two, 10_001) == pytest.approx(0.2 + 1e-4 * 9_000)
+    # noise that makes the bigger call faster never predicts less than the last time
+    faster = [{"num_envs": 1, "median_s": 0.3}, {"num_envs": 1001, "median_s": 0.2}]
+    assert predict_seconds(faster, 10_001) == pytest.approx(0.2)
