@@ -181,6 +181,12 @@ def with_notes(tables: Sequence[str], notes: Sequence[str]) -> str:
     return "\n\n".join([t for t in tables if t] + ([bullets] if bullets else []))
 
 
+def results_table(payload: dict, columns) -> str:
+    """The markdown table of a payload's ``results`` rows, with its ``notes``."""
+    rows = payload["results"]
+    return with_notes([markdown_table(rows, columns) if rows else ""], payload["notes"])
+
+
 def write_json(path: str | os.PathLike | None, payload: dict) -> None:
     """Write ``payload`` (plus nothing else) as indented JSON, creating parent dirs."""
     if path is None:

@@ -25,9 +25,9 @@ from benchmarks.common import (
     int_list,
     machine_info,
     markdown_table,
+    results_table,
     str_list,
     time_jitted,
-    with_notes,
     write_json,
 )
 from jaxogn import wrappers
@@ -172,8 +172,7 @@ def run(backends, sizes, steps: int, repeats: int, max_seconds: float, unroll, b
 
 def table(payload: dict) -> str:
     """The markdown table of a payload, with its notes."""
-    rows = payload["results"]
-    return with_notes([markdown_table(rows, COLUMNS) if rows else ""], payload["notes"])
+    return results_table(payload, COLUMNS)
 
 
 def main(argv=None) -> dict:

@@ -20,9 +20,8 @@ from benchmarks.common import (
     base_parser,
     int_list,
     machine_info,
-    markdown_table,
+    results_table,
     time_calls,
-    with_notes,
     write_json,
 )
 from benchmarks.train_throughput import (
@@ -77,8 +76,7 @@ def measure(algo: str, rep: str, seeds: int, repeats: int, quick: bool, iteratio
 
 def table(payload: dict) -> str:
     """The markdown table of a payload, with its notes."""
-    rows = payload["results"]
-    return with_notes([markdown_table(rows, COLUMNS) if rows else ""], payload["notes"])
+    return results_table(payload, COLUMNS)
 
 
 def run(

@@ -27,8 +27,7 @@ from benchmarks.common import (
     base_parser,
     compile_aot,
     machine_info,
-    markdown_table,
-    with_notes,
+    results_table,
     write_json,
 )
 from benchmarks.train_throughput import DEFAULT_ITERATIONS, bench_config, parse_methods, trainer_for
@@ -203,8 +202,7 @@ def measure(algo: str, rep: str, calls: int, quick: bool, iterations: int) -> li
 
 def table(payload: dict) -> str:
     """The markdown table of a payload, with its notes."""
-    rows = payload["results"]
-    return with_notes([markdown_table(rows, COLUMNS) if rows else ""], payload["notes"])
+    return results_table(payload, COLUMNS)
 
 
 def run(

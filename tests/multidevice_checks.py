@@ -12,7 +12,6 @@ comparison tells seeds apart); what does not depend on float arithmetic (PRNG ke
 counters, hyperparameters) and resuming on the same layout must be bit-identical.
 """
 
-import json
 import re
 import shutil
 
@@ -20,49 +19,13 @@ import jax
 import numpy as np
 import pytest
 from jax.sharding import PartitionSpec as P
+from tiny_runs import CLOSE, TINY, deterministic, lines, per_seed
 
 from jaxogn import distributed, runner
 from jaxogn.config import make_config
 from jaxogn.train import make_train
 
 assert jax.device_count() == 4, "run with XLA_FLAGS=--xla_force_host_platform_device_count=4"
-
-#: Two chunks: 100 random-action transitions, then 100 transitions with an update each.
-TINY = dict(
-    total_steps=200,
-    chunk_steps=100,
-    learning_starts=100,
-    buffer_capacity=256,
-    eval_chunks=(2,),
-    eval_trials=1,
-    task={"targets": [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]], "episode_time": 3.0},
-)
-CLOSE = dict(rtol=1e-3, atol=1e-3)
-TIMING = ("seconds", "steps_per_s", "updates_per_s")
-
-
-def deterministic(records):
-    """Metrics records without compile lines and wall-clock fields."""
-    return [
-        {k: v for k, v in r.items() if k not in TIMING} for r in records if r["kind"] != "compile"
-    ]
-
-
-def lines(path):
-    return [json.loads(x) for x in (path / "metrics.jsonl").read_text().splitlines()]
-
-
-def per_seed(records):
-    """Every per-seed value of the records (chunk losses and stats, evaluation metrics
-    overall and per target) in a fixed order, one row per seed: (seeds, n)."""
-    columns = []
-    for r in records:
-        for k in sorted(r):
-            v = r[k]
-            for x in [v[n] for n in sorted(v)] if isinstance(v, dict) else [v]:
-                if isinstance(x, list):
-                    columns.append(np.asarray(x, float).reshape(len(x), -1))
-    return np.concatenate(columns, axis=1)
 
 
 def assert_same_structure(a, b):
@@ -74,7 +37,7 @@ def assert_same_structure(a, b):
 @pytest.fixture(scope="module")
 def eight():
     """8 seeds through the Trainer API on 1 and on 4 devices: (trainer, state, logs)."""
-    cfg = make_config("td3", "none", "smoke", num_seeds=8, **TINY)
+    cfg = make_config("td3", "none", "smoke", **{**TINY, "num_seeds": 8})
     out = {}
     for d in (1, 4):
         trainer = make_train(cfg, mesh=distributed.make_mesh(d))
@@ -139,7 +102,7 @@ def test_eight_seeds_match_unsharded(eight):
 @pytest.fixture(scope="module")
 def six(tmp_path_factory):
     """6 seeds through runner.run on 1 and on 4 devices, checkpointing every chunk."""
-    cfg = make_config("td3", "none", "smoke", num_seeds=6, **TINY)
+    cfg = make_config("td3", "none", "smoke", **{**TINY, "num_seeds": 6})
     root = tmp_path_factory.mktemp("six")
     runs = {
         d: runner.run(cfg, root / f"d{d}", devices=d, progress=False, checkpoint_every=1)
@@ -202,7 +165,7 @@ SWEEP = {"lr": [1e-4, 1e-3, 3e-3]}
 
 
 def test_sharded_sweep_resumes_bit_identically(tmp_path):
-    cfg = make_config("td3", "none", "smoke", num_seeds=2, **TINY)
+    cfg = make_config("td3", "none", "smoke", **TINY)
     state, _ = runner.run(cfg, tmp_path / "s", devices=4, progress=False, sweep=SWEEP)
     np.testing.assert_array_equal(
         state.seeds.agent.hparams["lr"],

@@ -9,21 +9,11 @@ from types import SimpleNamespace
 
 import jax
 import pytest
+from tiny_runs import TINY
 
 from jaxogn import distributed, runner
 from jaxogn.config import ConfigError, make_config
 from jaxogn.rundir import Checkpoints, RunDir, SweepDir
-
-TINY = dict(
-    num_seeds=2,
-    total_steps=200,
-    chunk_steps=100,
-    learning_starts=100,
-    buffer_capacity=256,
-    eval_chunks=(2,),
-    eval_trials=1,
-    task={"targets": [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]], "episode_time": 3.0},
-)
 
 
 # ---- launching: which environment means several processes ------------------------------

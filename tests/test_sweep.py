@@ -8,11 +8,11 @@ checks that the tolerance tells the points apart.
 """
 
 import dataclasses
-import json
 
 import jax
 import numpy as np
 import pytest
+from tiny_runs import CLOSE, TINY, deterministic, lines, per_seed
 
 from jaxogn import cli, runner
 from jaxogn.config import ConfigError, make_config
@@ -21,44 +21,9 @@ from jaxogn.rundir import RunDirError, read_config, read_sweep
 from jaxogn.sweep import SWEEPABLE, expand, parse_sweep
 from jaxogn.train import TRACE_COUNTS, make_train
 
-TINY = dict(
-    num_seeds=2,
-    total_steps=200,
-    chunk_steps=100,
-    learning_starts=100,
-    buffer_capacity=256,
-    eval_chunks=(2,),
-    eval_trials=1,
-    task={"targets": [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]], "episode_time": 3.0},
-)
-CLOSE = dict(rtol=1e-3, atol=1e-3)
 #: Three learning rates, each with gamma 0.9 (a value held in the agent state).
 SWEEP = {"lr": [1e-4, 1e-3, 3e-3], "gamma": [0.9]}
 POINTS = ("lr=0.0001,gamma=0.9", "lr=0.001,gamma=0.9", "lr=0.003,gamma=0.9")
-
-
-def lines(path):
-    return [json.loads(x) for x in (path / "metrics.jsonl").read_text().splitlines()]
-
-
-def deterministic(records):
-    drop = ("seconds", "steps_per_s", "updates_per_s")
-    return [
-        {k: v for k, v in r.items() if k not in drop} for r in records if r["kind"] != "compile"
-    ]
-
-
-def per_seed(records):
-    """Every per-seed value of the records (chunk losses and stats, evaluation metrics
-    overall and per target) in a fixed order, one row per seed: (seeds, n)."""
-    columns = []
-    for r in records:
-        for k in sorted(r):
-            v = r[k]
-            for x in [v[n] for n in sorted(v)] if isinstance(v, dict) else [v]:
-                if isinstance(x, list):
-                    columns.append(np.asarray(x, float).reshape(len(x), -1))
-    return np.concatenate(columns, axis=1)
 
 
 # ---- parsing and validation (no compilation) ----------------------------------------

@@ -90,8 +90,11 @@ def test_updates_before_counts_gated_updates():
 
 
 # ---- seeds, reproducibility, trace count ----------------------------------------------------
-@pytest.fixture(scope="module", params=[("td3", "none"), ("sac", "amelpred-sto")],
-                ids=["td3", "sac-amelpredsto"])
+@pytest.fixture(
+    scope="module",
+    params=[("td3", "none"), ("sac", "amelpred-sto")],
+    ids=["td3", "sac-amelpredsto"],
+)
 def two_runs(request):
     cfg = make_config(*request.param, "smoke", **SMOKE)
     before = TRACE_COUNTS["chunk"]
