@@ -59,7 +59,9 @@ def aggregates_figure(
     top to bottom in the order of ``estimates``.
     """
     methods = list(estimates)
-    fig = Figure(figsize=(3.0 * len(names) + 1.5, 0.45 * len(methods) + 1.4), dpi=DPI)
+    fig = Figure(
+        figsize=(3.0 * len(names) + 1.5, 0.45 * len(methods) + 1.8), dpi=DPI, layout="constrained"
+    )
     axes = fig.subplots(1, len(names), sharey=True)
     y = np.arange(len(methods))[::-1]
     for i, (ax, name) in enumerate(zip(np.atleast_1d(axes), names, strict=True)):
