@@ -220,6 +220,8 @@ def trajectories_figure(
         Line2D([], [], color=SUCCESS_COLOUR, label=f"success ({n_ok})"),
         Line2D([], [], color=FAILURE_COLOUR, label=f"failure ({len(success) - n_ok})"),
         Line2D([], [], marker="^", color="black", linestyle="none", label="start"),
+        Line2D([], [], marker="o", color="grey", linestyle="none", label="end of a success"),
+        Line2D([], [], marker="x", color="grey", linestyle="none", label="end of a failure"),
         Line2D(
             [], [], marker="*", color="darkgreen", markersize=12, linestyle="none", label="target"
         ),
