@@ -312,10 +312,9 @@ class Representation:
         """The actor's input, no gradient: the target encoder's deterministic z."""
         return self.target_features(online, target, obs)
 
-    def update_target(self, online: dict, target: dict, tau=None) -> dict:
-        """Polyak, SB3 convention: target <- (1 - tau) target + tau online; ``tau``
-        (possibly traced, a sweep's per-run value) defaults to ``config.tau``."""
-        tau = self.config.tau if tau is None else tau
+    def update_target(self, online: dict, target: dict, tau) -> dict:
+        """Polyak, SB3 convention: target <- (1 - tau) target + tau online; ``tau`` is
+        the run's ``repr_tau`` (``AgentState.hparams``, traced in a sweep)."""
         return jax.tree.map(
             lambda t, o: (1.0 - tau) * t + tau * o, target, {k: online[k] for k in target}
         )

@@ -139,7 +139,9 @@ def test_dqn_td_target_against_numpy():
     agent = _agent("dqn")
     state = agent.init(jax.random.PRNGKey(0))
     batch = _batch(jax.random.PRNGKey(1), True)
-    y = agent.algo.td_target(state.params, state.target, batch["next_obs"], batch, None)
+    y = agent.algo.td_target(
+        state.params, state.target, batch["next_obs"], batch, None, agent.config.gamma
+    )
     q_next = _mlp_numpy(
         state.target["critic"]["params"]["MLP_0"], np.asarray(batch["next_obs"], np.float64), relu
     )
@@ -154,7 +156,9 @@ def test_td3_td_target_against_numpy():
     state = agent.init(jax.random.PRNGKey(0))
     batch = _batch(jax.random.PRNGKey(2), False)
     key = jax.random.PRNGKey(7)
-    y = agent.algo.td_target(state.params, state.target, batch["next_obs"], batch, key)
+    y = agent.algo.td_target(
+        state.params, state.target, batch["next_obs"], batch, key, agent.config.gamma
+    )
     z = np.asarray(batch["next_obs"], np.float64)
     a = np.tanh(_mlp_numpy(state.target["actor"]["params"]["MLP_0"], z, relu))
     noise = np.clip(0.2 * np.asarray(jax.random.normal(key, a.shape)), -0.5, 0.5)

@@ -72,7 +72,9 @@ def probe(rep, params, batch, key):
         "td": rep.target_features(online, target, obs),
         "actor_other": rep.actor_features(online, other, obs),
         "td_other": rep.target_features(online, other, obs),
-        "polyak": rep.update_target(jax.tree.map(lambda x: x + 1.0, online), target),
+        "polyak": rep.update_target(
+            jax.tree.map(lambda x: x + 1.0, online), target, rep.config.tau
+        ),
     }
 
 
@@ -305,7 +307,7 @@ def test_feature_sources(computed, batch):
 
 
 def test_target_starts_as_a_copy_and_moves_by_sb3_polyak(computed):
-    """update_target(online + 1, target) moves each target leaf tau of the way to the
+    """update_target(online + 1, target, tau) moves each target leaf tau of the way to the
     online value: 99.9 % for AmelPred and SPR (tau 0.999), 0.5 % for Ni (tau 0.005)."""
     for kind, c in computed.items():
         params, new = c["params"], c["probe"]["polyak"]
@@ -449,7 +451,7 @@ def train(rep, params, data, steps, batch_size, lr, key):
         grads, metrics = jax.grad(loss_fn, has_aux=True)(online)
         updates, opt_state = opt.update(grads, opt_state)
         online = optax.apply_updates(online, updates)
-        return (online, rep.update_target(online, target), opt_state), metrics
+        return (online, rep.update_target(online, target, rep.config.tau), opt_state), metrics
 
     init = (params.online, params.target, opt.init(params.online))
     return jax.lax.scan(update, init, jax.random.split(key, steps))[1]

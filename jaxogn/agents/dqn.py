@@ -49,8 +49,7 @@ class DQN:
         coin = jax.random.uniform(k_coin, greedy.shape) < linear_epsilon(self.config, progress)
         return jnp.where(coin, random, greedy)
 
-    def td_target(self, params, target, z_next, batch, key, gamma=None):
-        gamma = self.config.gamma if gamma is None else gamma
+    def td_target(self, params, target, z_next, batch, key, gamma):
         q_next = self.net.apply(target["critic"], z_next)
         return losses.dqn_target(q_next, batch["reward"], batch["terminated"], gamma)
 

@@ -54,8 +54,7 @@ class SAC:
             return self._sample(params["actor"], z, key)[0]
         return jnp.tanh(self.actor.apply(params["actor"], z)[0])
 
-    def td_target(self, params, target, z_next, batch, key, gamma=None):
-        gamma = self.config.gamma if gamma is None else gamma
+    def td_target(self, params, target, z_next, batch, key, gamma):
         a_next, logp_next = self._sample(params["actor"], z_next, key)
         q_next = self.critic.apply(target["critic"], z_next, a_next)
         alpha = jnp.exp(params["log_alpha"])

@@ -41,9 +41,8 @@ class TD3:
         noise = self.config.exploration_noise * jax.random.normal(key, action.shape)
         return jnp.clip(action + noise, -1.0, 1.0)
 
-    def td_target(self, params, target, z_next, batch, key, gamma=None):
+    def td_target(self, params, target, z_next, batch, key, gamma):
         cfg = self.config
-        gamma = cfg.gamma if gamma is None else gamma
         a_next = losses.smoothed_target_action(
             self.actor.apply(target["actor"], z_next), key, cfg.target_noise, cfg.target_noise_clip
         )
