@@ -41,6 +41,7 @@ from jaxogn.report_figures import (
     navigation_figure,
     trajectories_figure,
 )
+from jaxogn.tables import markdown_table
 from jaxogn.task import AREA_HIGH, AREA_LOW, PAPER_REAL_WORLD_TARGETS, TaskParams
 
 EPISODE_ARRAYS = ("return", "length", "success", "final_distance", "path_length", "cause")
@@ -748,7 +749,7 @@ def _runs_table(runs: dict[str, Run]) -> str:
         "preset",
         "backend",
     ]
-    return _markdown_table(header, rows)
+    return markdown_table(header, rows)
 
 
 def _trajectories(run: Run, targets, seed: int, out_dir: Path) -> list[tuple[str, str]]:
@@ -812,12 +813,6 @@ def _csv(path: Path, header: list[str], rows: list[list]) -> None:
             writer.writerow([f"{v:.6g}" if isinstance(v, float | np.floating) else v for v in row])
 
 
-def _markdown_table(header: list[str], rows: list[list]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
 class _Markdown:
     """Accumulates report.md blocks; links are relative to ``out_dir``."""
 
@@ -832,7 +827,7 @@ class _Markdown:
         self.blocks.append(text)
 
     def table(self, header: list[str], rows: list[list]) -> None:
-        self.blocks.append(_markdown_table(header, rows))
+        self.blocks.append(markdown_table(header, rows))
 
     def image(self, alt: str, file: str) -> None:
         self.blocks.append(f"![{alt}]({file})")

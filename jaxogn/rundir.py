@@ -210,11 +210,6 @@ class SweepDir:
             path.write_text(text)
         return path
 
-    def close(self) -> None:
-        for run in self.runs:
-            run.close()
-        self.checkpoints.close()
-
 
 def read_sweep(path: Path) -> dict:
     """A sweep.json: {'config': TrainConfig, 'sweep': {name: values}, 'points': labels}."""

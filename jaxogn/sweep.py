@@ -20,6 +20,7 @@ import numpy as np
 
 from jaxogn.agents.base import HPARAMS
 from jaxogn.config import ConfigError, TrainConfig, validate
+from jaxogn.tables import markdown_table
 
 SWEEPABLE = tuple(HPARAMS)
 _USAGE = f"expected NAME=V1,V2,... with NAME one of {', '.join(SWEEPABLE)}"
@@ -135,8 +136,8 @@ def _mean_std(values) -> str:
 
 
 def markdown(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+    """The summary as a markdown table (newline-terminated)."""
+    return markdown_table(header, rows) + "\n"
 
 
 def csv(header: list[str], rows: list[list[str]]) -> str:
