@@ -1,6 +1,6 @@
 """Environment throughput: agent steps/s and physics steps/s per backend and batch size.
 
-Random uniform actions, auto-reset on (``jaxogn.wrappers.step``), ``--steps`` agent
+Random uniform actions, auto-reset on (``jaxogn.envs.wrappers.step``), ``--steps`` agent
 steps as one ``lax.scan`` inside one jit over ``n`` vmapped envs; compile time apart, a
 warm-up call, then the median of ``--repeats`` calls (``jax.block_until_ready``).
 
@@ -30,8 +30,8 @@ from benchmarks.common import (
     time_jitted,
     write_json,
 )
-from jaxogn import wrappers
 from jaxogn.env import BACKENDS, EnvParams
+from jaxogn.envs import wrappers
 
 COLUMNS = (
     ("backend", "backend", "s"),

@@ -31,7 +31,7 @@ from benchmarks.train_throughput import (
     parse_methods,
     trainer_for,
 )
-from jaxogn.evaluate import horizon
+from jaxogn.training.evaluate import horizon
 
 COLUMNS = (
     ("method", "method", "s"),

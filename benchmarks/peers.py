@@ -1,5 +1,5 @@
 """Peer comparison on one machine in one run: Stable-Baselines3 (the paper's stack)
-training TD3 and SAC on the same dynamics through ``jaxogn.gym_env.OGNGymEnv``, against
+training TD3 and SAC on the same dynamics through ``jaxogn.envs.gym_env.OGNGymEnv``, against
 jaxogn's seed-parallel train loop, as ratios of env steps/s; and, where ``crazyflow``
 is installed, its physics steps/s beside our env's at the same world counts.
 
@@ -148,7 +148,7 @@ def _sb3_worker(spec: dict, barrier=None) -> dict:
     from stable_baselines3 import SAC, TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from jaxogn.gym_env import OGNGymEnv
+    from jaxogn.envs.gym_env import OGNGymEnv
 
     if spec["threads"]:
         torch.set_num_threads(spec["threads"])

@@ -56,7 +56,7 @@ def _dense(p: dict, x: np.ndarray) -> np.ndarray:
 
 
 def _mlp(p: dict, x: np.ndarray, activation: Callable) -> np.ndarray:
-    """``jaxogn.networks.MLP``: Dense_0 .. Dense_{n-2} with ``activation``, then Dense_{n-1}."""
+    """``jaxogn.nn.MLP``: Dense_0 .. Dense_{n-2} with ``activation``, then Dense_{n-1}."""
     n = len(p)
     for i in range(n - 1):
         x = activation(_dense(p[f"Dense_{i}"], x))

@@ -22,9 +22,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.common import machine_info, markdown_table, write_json
-from jaxogn import replay, wrappers
+from jaxogn import replay
 from jaxogn.config import make_config
-from jaxogn.train import make_train
+from jaxogn.envs import wrappers
+from jaxogn.training.trainer import make_train
 
 LAUNCHING_OPS = (
     "fusion",

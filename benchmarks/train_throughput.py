@@ -10,7 +10,7 @@ every train-frequency step (TD3/SAC: every iteration; DQN: every 4th). Compile t
 included) are reported apart. Env steps/s and updates/s count every seed.
 
 The paper protocol (init, 50 chunks, 5 evaluations of 24 targets x 10 trials, as
-``jaxogn.runner`` runs it minus checkpoints and files) for TD3-AmelPredSto and TD3 x 5
+``jaxogn.experiment.runner`` runs it minus checkpoints and files) for TD3-AmelPredSto and TD3 x 5
 seeds; with ``--protocol-steps N`` < 450 000 it runs 50 chunks of N / 50 steps and
 extrapolates the chunk time linearly to 450 000 steps (marked ``extrapolated``).
 
@@ -42,7 +42,7 @@ from benchmarks.common import (
     write_json,
 )
 from jaxogn.config import ALGOS, CONTINUOUS_ONLY_REPRS, REPRS, ConfigError, TrainConfig, make_config
-from jaxogn.train import Trainer, make_train
+from jaxogn.training.trainer import Trainer, make_train
 
 #: Every valid (algorithm, representation) pair.
 ALL_METHODS = tuple(
@@ -275,7 +275,7 @@ def protocol_config(algo: str, rep: str, seeds: int, steps: int, quick: bool) ->
 
 
 def paper_protocol(algo: str, rep: str, seeds: int, steps: int, quick: bool) -> dict:
-    """Wall time of the protocol as ``jaxogn.runner`` runs it (no files): init, then
+    """Wall time of the protocol as ``jaxogn.experiment.runner`` runs it (no files): init, then
     every chunk with its logs fetched, and at the evaluation chunks the evaluation
     with its results fetched. Compiles (init, chunk, evaluate) are timed apart."""
     config = protocol_config(algo, rep, seeds, steps, quick)

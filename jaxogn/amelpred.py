@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxogn.config import CONTINUOUS_ONLY_REPRS, REPRS, ConfigError, ReprConfig
-from jaxogn.networks import MLP, dense
+from jaxogn.nn import MLP, dense
 
 #: Norm floor of SPR's normalisation (as SPR's ``F.normalize(..., eps=1e-3)``).
 SPR_NORM_EPS = 1e-3

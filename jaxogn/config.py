@@ -141,7 +141,7 @@ class TrainConfig:
         agent, repr: sub-configs.
         observation: 'ts' (target sensors) or 'tc' (target coordinates).
         backend: physics backend, 'analytic' or 'mjx'.
-        task: overrides of ``jaxogn.task.TaskParams`` fields (e.g. ``targets`` as a list
+        task: overrides of ``jaxogn.task.params.TaskParams`` fields (e.g. ``targets`` as a list
             of (x, y, z) m, ``episode_time``); empty = the paper's task.
         num_seeds: seeds trained in parallel (a vmap axis).  seed: base seed.
         total_steps: env transitions per seed.  chunk_steps: transitions per chunk.
@@ -329,7 +329,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
 
 def _check_task(task: dict) -> None:
     """Task overrides must name ``TaskParams`` fields and give valid values."""
-    from jaxogn.task import make_task
+    from jaxogn.task.params import make_task
 
     try:
         make_task(task)

@@ -22,18 +22,18 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxogn.dynamics import RigidBody, analytic_step, hovering_body, quat_to_euler
 from jaxogn.pid import PIDParams, PIDState, pid_reset, pid_step
-from jaxogn.reward import reward_terms
-from jaxogn.sensors import OBS_DIMS, observe, safe_norm
-from jaxogn.task import (
+from jaxogn.sim.dynamics import RigidBody, analytic_step, hovering_body, quat_to_euler
+from jaxogn.sim.vehicle import VehicleParams, motor_lag, pwm_to_thrust
+from jaxogn.task.params import (
     NUM_DISCRETE_ACTIONS,
     TaskParams,
     action_to_command,
     constrain_command,
 )
+from jaxogn.task.reward import reward_terms
+from jaxogn.task.sensors import OBS_DIMS, observe, safe_norm
 from jaxogn.validation import require_choice, require_positive
-from jaxogn.vehicle import VehicleParams, motor_lag, pwm_to_thrust
 
 BACKENDS = ("analytic", "mjx")
 OBSERVATIONS = tuple(OBS_DIMS)
@@ -141,7 +141,7 @@ class EnvState:
 
 def _rigid_body_step(params: EnvParams):
     if params.backend == "mjx":
-        from jaxogn.mjx_backend import mjx_step
+        from jaxogn.sim.mjx_backend import mjx_step
 
         return mjx_step
     return analytic_step

@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxogn.dynamics import RigidBody, quat_to_euler
+from jaxogn.sim.dynamics import RigidBody, quat_to_euler
+from jaxogn.sim.vehicle import PWM_MAX
 from jaxogn.validation import require_nonnegative, require_positive
-from jaxogn.vehicle import PWM_MAX
 
 INT16_MAX = 32767.0
 

@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxogn.dynamics import RigidBody, euler_to_quat
 from jaxogn.env import EnvParams, EnvState, SimState
 from jaxogn.pid import pid_reset
+from jaxogn.sim.dynamics import RigidBody, euler_to_quat
 
 
 def pytest_configure(config):

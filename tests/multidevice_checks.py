@@ -21,9 +21,10 @@ import pytest
 from jax.sharding import PartitionSpec as P
 from tiny_runs import CLOSE, TINY, deterministic, lines, per_seed
 
-from jaxogn import distributed, runner
 from jaxogn.config import make_config
-from jaxogn.train import make_train
+from jaxogn.experiment import runner
+from jaxogn.training import distributed
+from jaxogn.training.trainer import make_train
 
 assert jax.device_count() == 4, "run with XLA_FLAGS=--xla_force_host_platform_device_count=4"
 

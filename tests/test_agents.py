@@ -88,7 +88,7 @@ def test_polyak_is_sb3_convention():
 
 # ---- agents: TD targets against a NumPy forward pass ---------------------------------
 def _mlp_numpy(tree, x, activation, index=None):
-    """Forward pass of ``jaxogn.networks.MLP`` params in float64 NumPy."""
+    """Forward pass of ``jaxogn.nn.MLP`` params in float64 NumPy."""
     layers = sorted(tree, key=lambda n: int(n.split("_")[1]))
     for i, name in enumerate(layers):
         k = np.asarray(tree[name]["kernel"], np.float64)
@@ -270,7 +270,7 @@ def test_critic_loss_trains_the_encoder(algo, kind):
 def test_batched_orthogonal_init_draws_the_same_matrices_as_one_by_one():
     import flax.linen as nn
 
-    from jaxogn.networks import orthogonal
+    from jaxogn.nn import orthogonal
 
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
     batched = jax.jit(jax.vmap(lambda k: orthogonal(2.0)(k, (6, 4))))(keys)

@@ -2,7 +2,8 @@
 
 import pytest
 
-from jaxogn import cli, cost
+from jaxogn.analysis import cost
+from jaxogn.cli.main import main as cli
 from jaxogn.config import make_config
 
 #: The spec's table (paper, O_TS): method -> (learning params, evaluation params).

@@ -11,9 +11,10 @@ import jax
 import pytest
 from tiny_runs import TINY
 
-from jaxogn import distributed, runner
 from jaxogn.config import ConfigError, make_config
-from jaxogn.rundir import Checkpoints, RunDir, SweepDir
+from jaxogn.experiment import runner
+from jaxogn.experiment.rundir import Checkpoints, RunDir, SweepDir
+from jaxogn.training import distributed
 
 
 # ---- launching: which environment means several processes ------------------------------

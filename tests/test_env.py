@@ -9,16 +9,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxogn import env, wrappers
+from jaxogn import env
 from jaxogn.env import CAUSE, CAUSES, EnvParams
-from jaxogn.task import (
+from jaxogn.envs import wrappers
+from jaxogn.sim.vehicle import VehicleParams
+from jaxogn.task.params import (
     DISCRETE_ACTIONS,
     PAPER_REAL_WORLD_TARGETS,
     TaskParams,
     action_to_command,
     constrain_command,
 )
-from jaxogn.vehicle import VehicleParams
 
 PARAMS = EnvParams()
 W72 = float(np.deg2rad(72.0))  # 1.256637 rad/s

@@ -10,7 +10,7 @@ import numpy as np
 
 from jaxogn import env
 from jaxogn.env import CAUSE, CAUSES, EnvParams
-from jaxogn.expert import expert_action
+from jaxogn.envs.expert import expert_action
 
 N_KEYS = 3
 MAX_STEPS = 125  # 125 agent steps of >= 0.16 s cover >= 20 s

@@ -6,7 +6,7 @@ import re
 import pytest
 from PIL import Image
 
-from jaxogn import grid
+from jaxogn.experiment import grid
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

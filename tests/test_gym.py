@@ -12,10 +12,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
-from jaxogn import env, wrappers
+from jaxogn import env
 from jaxogn.env import CAUSE, EnvParams
-from jaxogn.expert import expert_action
-from jaxogn.gym_env import OGNGymEnv, OGNVectorEnv
+from jaxogn.envs import wrappers
+from jaxogn.envs.expert import expert_action
+from jaxogn.envs.gym_env import OGNGymEnv, OGNVectorEnv
 
 START_BASE = [0.0] * 8 + [-0.142857, 0.0, 0.0, 0.0]  # O_base hovering at (0, 0, 1)
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxogn import env
-from jaxogn.dynamics import (
+from jaxogn.sim.dynamics import (
     RigidBody,
     accelerations,
     analytic_step,
@@ -20,8 +20,8 @@ from jaxogn.dynamics import (
     euler_to_quat,
     quat_to_euler,
 )
-from jaxogn.mjx_backend import crazyflie_mjcf, mjx, mjx_step, shipped_mjcf, vehicle_model
-from jaxogn.vehicle import VehicleParams
+from jaxogn.sim.mjx_backend import crazyflie_mjcf, mjx, mjx_step, shipped_mjcf, vehicle_model
+from jaxogn.sim.vehicle import VehicleParams
 
 DT = 0.002
 LEVER = 0.046 / np.sqrt(2.0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxogn import render
+from jaxogn.analysis import render
 
 
 def _flight(n=4):

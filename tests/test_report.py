@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxogn import report
+from jaxogn.analysis import report
+from jaxogn.analysis.cost import complexity
 from jaxogn.config import make_config
-from jaxogn.cost import complexity
-from jaxogn.task import PAPER_REAL_WORLD_TARGETS, target_grid
+from jaxogn.task.params import PAPER_REAL_WORLD_TARGETS, target_grid
 
 SEEDS, TRIALS, T = 2, 2, 5
 STEPS = (1000, 2000)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jaxogn.config import make_config
-from jaxogn.train import make_train
+from jaxogn.training.trainer import make_train
 
 PAIRS = [
     ("dqn", "amelpred-det"),

@@ -9,10 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxogn.dynamics import RigidBody, euler_to_quat
-from jaxogn.reward import reward_terms
-from jaxogn.sensors import observe, sensor_activations
-from jaxogn.task import TaskParams
+from jaxogn.sim.dynamics import RigidBody, euler_to_quat
+from jaxogn.task.params import TaskParams
+from jaxogn.task.reward import reward_terms
+from jaxogn.task.sensors import observe, sensor_activations
 
 TASK = TaskParams()
 S = float(np.sqrt(0.5))

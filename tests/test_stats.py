@@ -5,7 +5,7 @@ import pytest
 from rliable import library as rly
 from rliable import metrics
 
-from jaxogn import stats
+from jaxogn.analysis import stats
 
 REPS = 200
 

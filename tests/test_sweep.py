@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 from tiny_runs import CLOSE, TINY, deterministic, lines, per_seed
 
-from jaxogn import cli, runner
+from jaxogn.analysis.report import load_run
+from jaxogn.cli.main import main as cli
 from jaxogn.config import ConfigError, make_config
-from jaxogn.report import load_run
-from jaxogn.rundir import RunDirError, read_config, read_sweep
-from jaxogn.sweep import SWEEPABLE, expand, parse_sweep
-from jaxogn.train import TRACE_COUNTS, make_train
+from jaxogn.experiment import runner
+from jaxogn.experiment.rundir import RunDirError, read_config, read_sweep
+from jaxogn.training.sweep import SWEEPABLE, expand, parse_sweep
+from jaxogn.training.trainer import TRACE_COUNTS, make_train
 
 #: Three learning rates, each with gamma 0.9 (a value held in the agent state).
 SWEEP = {"lr": [1e-4, 1e-3, 3e-3], "gamma": [0.9]}

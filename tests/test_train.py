@@ -8,12 +8,19 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxogn import cli, runner
+from jaxogn.cli.main import main as cli
 from jaxogn.config import make_config
 from jaxogn.env import CAUSE
-from jaxogn.evaluate import run_episodes, summarise
-from jaxogn.metrics import distance_to_success, path_length, shortest_path, spl, success_rate
-from jaxogn.train import TRACE_COUNTS, make_train, updates_before
+from jaxogn.experiment import runner
+from jaxogn.training.evaluate import run_episodes, summarise
+from jaxogn.training.metrics import (
+    distance_to_success,
+    path_length,
+    shortest_path,
+    spl,
+    success_rate,
+)
+from jaxogn.training.trainer import TRACE_COUNTS, make_train, updates_before
 
 SMOKE = dict(
     num_seeds=2,

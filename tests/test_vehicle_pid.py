@@ -15,7 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxogn.dynamics import (
+from jaxogn.env import BACKENDS, EnvParams, physics_step
+from jaxogn.pid import mix
+from jaxogn.sim.dynamics import (
     RigidBody,
     analytic_step,
     drag_force,
@@ -23,9 +25,7 @@ from jaxogn.dynamics import (
     quat_to_euler,
     quat_to_rotmat,
 )
-from jaxogn.env import BACKENDS, EnvParams, physics_step
-from jaxogn.pid import mix
-from jaxogn.vehicle import VehicleParams, body_wrench, hover_pwm, motor_lag, pwm_to_thrust
+from jaxogn.sim.vehicle import VehicleParams, body_wrench, hover_pwm, motor_lag, pwm_to_thrust
 
 DT = 0.002
 HOVER_F = 0.027 * 9.81 / 4  # N per motor, 0.0662175
@@ -35,7 +35,7 @@ def rigid_step(backend: str):
     """The rigid-body step ``(vehicle, body, thrust (4,), dt) -> RigidBody`` of a backend."""
     if backend == "analytic":
         return analytic_step
-    return importlib.import_module("jaxogn.mjx_backend").mjx_step
+    return importlib.import_module("jaxogn.sim.mjx_backend").mjx_step
 
 
 def rollout_bodies(backend, vehicle, body, thrust, n):

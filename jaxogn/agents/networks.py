@@ -12,7 +12,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from jaxogn.networks import MLP
+from jaxogn.nn import MLP
 
 
 class QNetwork(nn.Module):

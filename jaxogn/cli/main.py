@@ -140,8 +140,8 @@ def default_run_dir(config) -> Path:
 
 
 def cmd_train(args) -> int:
-    from jaxogn import runner
-    from jaxogn.sweep import parse_sweep
+    from jaxogn.experiment import runner
+    from jaxogn.training.sweep import parse_sweep
 
     config = config_from_args(args, args.algo, args.repr, args.obs)
     sweep = parse_sweep(args.sweep) if args.sweep else None
@@ -176,7 +176,7 @@ def format_eval(method: str, record: dict) -> str:
 def cmd_eval(args) -> int:
     import json
 
-    from jaxogn import runner
+    from jaxogn.experiment import runner
 
     path = Path(args.checkpoint)
     chunk = None
@@ -188,7 +188,7 @@ def cmd_eval(args) -> int:
     if args.trials is not None:
         import dataclasses
 
-        from jaxogn.train import make_train
+        from jaxogn.training.trainer import make_train
 
         trainer = make_train(dataclasses.replace(trainer.config, eval_trials=args.trials))
     results = trainer.evaluate(state)
@@ -234,10 +234,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: Subcommands with their own argument parsers: (name, module with main(argv), help).
 DELEGATED = (
-    ("grid", "jaxogn.grid", "train and evaluate every configuration of the paper, then report"),
-    ("report", "jaxogn.report", "statistics, figures and report.md from run directories"),
-    ("cost", "jaxogn.cost", "complexity table (params and MACs) of every method"),
-    ("render", "jaxogn.render", "replay an evaluated flight through MuJoCo's renderer"),
+    (
+        "grid",
+        "jaxogn.experiment.grid",
+        "train and evaluate every configuration of the paper, then report",
+    ),
+    ("report", "jaxogn.analysis.report", "statistics, figures and report.md from run directories"),
+    ("cost", "jaxogn.analysis.cost", "complexity table (params and MACs) of every method"),
+    ("render", "jaxogn.analysis.render", "replay an evaluated flight through MuJoCo's renderer"),
     ("bench", "benchmarks.__main__", "the benchmark suite (run from a repository checkout)"),
 )
 
@@ -259,7 +263,7 @@ def _delegated_main(module: str):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from jaxogn.distributed import initialize_distributed
+    from jaxogn.training.distributed import initialize_distributed
 
     initialize_distributed()  # multi-host when the standard variables are set
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -275,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse prints its one-line reason and exits 2
         return int(e.code or 0)
-    from jaxogn.rundir import RunDirError
+    from jaxogn.experiment.rundir import RunDirError
 
     try:
         return args.func(args)

@@ -18,8 +18,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jaxogn.dynamics import RigidBody, quat_to_euler
-from jaxogn.task import TaskParams, scale_to_area
+from jaxogn.sim.dynamics import RigidBody, quat_to_euler
+from jaxogn.task.params import TaskParams, scale_to_area
 
 _S = float(np.sqrt(0.5))
 #: Sensor boresights in the yaw-aligned level frame (x fwd, y left, z up), (6, 3).

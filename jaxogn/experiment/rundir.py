@@ -8,7 +8,7 @@ Layout::
     RUN/checkpoints/<chunk>/ orbax checkpoints of the whole TrainState
     RUN/figures/             figures of ``jaxogn report``
 
-A sweep (``jaxogn.sweep``) is a directory of run directories, one per point::
+A sweep (``jaxogn.training.sweep``) is a directory of run directories, one per point::
 
     OUT/sweep.json           base config, the sweep and its points' labels
     OUT/<label>/             a run directory without checkpoints (e.g. OUT/lr=0.0003/)
@@ -32,8 +32,8 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from jaxogn import distributed
 from jaxogn.config import TrainConfig
+from jaxogn.training import distributed
 
 SWEEP_FILE = "sweep.json"
 

@@ -19,8 +19,8 @@ import math
 import numpy as np
 
 from jaxogn.agents.base import HPARAMS
+from jaxogn.analysis.tables import markdown_table
 from jaxogn.config import ConfigError, TrainConfig, validate
-from jaxogn.tables import markdown_table
 
 SWEEPABLE = tuple(HPARAMS)
 _USAGE = f"expected NAME=V1,V2,... with NAME one of {', '.join(SWEEPABLE)}"

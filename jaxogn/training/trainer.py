@@ -15,9 +15,9 @@ shared, so every gate (learning starts, train frequency, policy delay, target co
 is a real ``lax.cond`` under ``vmap``.
 
 The run axis: ``make_train(config, sweep=..., mesh=...)`` trains every point of a
-hyperparameter sweep (``jaxogn.sweep``) times ``num_seeds`` seeds; run ``p * S + i`` is
+hyperparameter sweep (``jaxogn.training.sweep``) times ``num_seeds`` seeds; run ``p * S + i`` is
 point p's seed i and uses ``split(PRNGKey(seed), S)[i]``, the key of seed i of the
-separate run. The axis is sharded over ``mesh`` (``jaxogn.distributed``) and padded to
+separate run. The axis is sharded over ``mesh`` (``jaxogn.training.distributed``) and padded to
 a multiple of its device count with runs of keys ``split(PRNGKey(seed), S + P)[S:]``;
 chunk logs and evaluation results hold the real runs only (replicated, for the host).
 """
@@ -34,15 +34,17 @@ import numpy as np
 from flax import struct
 from jax.sharding import Mesh
 
-from jaxogn import distributed, replay, wrappers
+from jaxogn import replay
 from jaxogn.agents import Agent, AgentState, make_agent
 from jaxogn.agents.base import HPARAMS, hparams_of
 from jaxogn.config import TrainConfig
 from jaxogn.env import EnvParams
-from jaxogn.evaluate import run_episodes
-from jaxogn.sweep import expand as sweep_points
-from jaxogn.task import make_task
-from jaxogn.wrappers import AutoResetState
+from jaxogn.envs import wrappers
+from jaxogn.envs.wrappers import AutoResetState
+from jaxogn.task.params import make_task
+from jaxogn.training import distributed
+from jaxogn.training.evaluate import run_episodes
+from jaxogn.training.sweep import expand as sweep_points
 
 #: How many times each jitted function body was traced (the compile-once contract).
 TRACE_COUNTS: Counter = Counter()
@@ -354,7 +356,7 @@ class Trainer:
 def make_train(
     config: TrainConfig, *, sweep: dict[str, list[float]] | None = None, mesh: Mesh | None = None
 ) -> Trainer:
-    """Validate ``config`` (and every point of ``sweep``, see ``jaxogn.sweep``) and build
+    """Validate ``config`` (and every point of ``sweep``, see ``jaxogn.training.sweep``) and build
     the trainer (no compilation happens here).
 
     Args:

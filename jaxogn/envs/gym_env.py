@@ -3,7 +3,7 @@
 - ``OGNGymEnv``: one ``gymnasium.Env``. Each ``step`` is one jitted call of
   ``jaxogn.env.step`` (the PRNG key split inside it) and one device-to-host transfer.
 - ``OGNVectorEnv``: a ``gymnasium.vector.VectorEnv`` of ``num_envs`` envs stepped by one
-  jitted ``vmap`` of ``jaxogn.wrappers.step`` (auto-reset in the same step,
+  jitted ``vmap`` of ``jaxogn.envs.wrappers.step`` (auto-reset in the same step,
   ``AutoresetMode.SAME_STEP``: ``info["final_obs"]`` / ``info["final_info"]`` hold the
   ended episodes' last observation and step info, masked by ``info["_final_obs"]`` /
   ``info["final_info"]["_<key>"]``).
@@ -26,9 +26,10 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from jaxogn import env, wrappers
+from jaxogn import env
 from jaxogn.env import EnvParams
-from jaxogn.task import NUM_DISCRETE_ACTIONS
+from jaxogn.envs import wrappers
+from jaxogn.task.params import NUM_DISCRETE_ACTIONS
 
 
 def _params(params: EnvParams | None, overrides: dict) -> EnvParams:
@@ -229,7 +230,7 @@ class OGNVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._key = None
-        self.state = None  #: the batched ``jaxogn.wrappers.AutoResetState``
+        self.state = None  #: the batched ``jaxogn.envs.wrappers.AutoResetState``
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

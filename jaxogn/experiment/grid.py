@@ -6,7 +6,7 @@ TD3-SPR, SAC-SPR and TD3-Ni. Each configuration trains all its seeds in one comp
 program into ``OUT/<method>/``; configurations run one after another (their networks
 and observation sizes differ, so they do not share one program), finished ones are
 skipped on ``--resume`` and an interrupted one continues from its last checkpoint.
-The report (``jaxogn.report``) is written to ``OUT/report/``.
+The report (``jaxogn.analysis.report``) is written to ``OUT/report/``.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def grid_configs(
 
 
 def _finished(run: Path, config: TrainConfig) -> bool:
-    from jaxogn.rundir import RunDir
+    from jaxogn.experiment.rundir import RunDir
 
     if not (run / "config.json").exists():
         return False
@@ -89,8 +89,8 @@ def run_grid(
 
     Returns the path of report.md (None when ``report`` is False).
     """
-    from jaxogn import runner
-    from jaxogn.report import build_report
+    from jaxogn.analysis.report import build_report
+    from jaxogn.experiment import runner
 
     out = Path(out)
     if out.exists() and any(out.iterdir()):
@@ -129,9 +129,9 @@ def run_grid(
 
 def main(argv: list[str] | None = None) -> int:
     """``jaxogn grid --preset paper [--out DIR] [--only M,...] [--seeds N] [--steps N]``."""
-    from jaxogn.cli import RUN_FLAGS
-    from jaxogn.report import ReportError
-    from jaxogn.rundir import RunDirError
+    from jaxogn.analysis.report import ReportError
+    from jaxogn.cli.main import RUN_FLAGS
+    from jaxogn.experiment.rundir import RunDirError
 
     p = argparse.ArgumentParser(prog="jaxogn grid", description=__doc__.split("\n")[0])
     p.add_argument("--preset", choices=PRESETS, default="paper")

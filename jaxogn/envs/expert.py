@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxogn.dynamics import quat_to_euler
 from jaxogn.env import EnvParams, EnvState
-from jaxogn.reward import wrap_pi
-from jaxogn.sensors import safe_norm
+from jaxogn.sim.dynamics import quat_to_euler
+from jaxogn.task.reward import wrap_pi
+from jaxogn.task.sensors import safe_norm
 
 
 def expert_action(params: EnvParams, state: EnvState, gain=1.5, yaw_gain=2.0) -> jnp.ndarray:

@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Annulus, Circle, Patch, Rectangle
 
-from jaxogn.stats import Estimate
+from jaxogn.analysis.stats import Estimate
 
 DPI = 130
 STEPS_LABEL = "environment steps per seed (thousands)"

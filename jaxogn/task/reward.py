@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxogn.sensors import safe_norm
-from jaxogn.task import TaskParams, outside_area
+from jaxogn.task.params import TaskParams, outside_area
+from jaxogn.task.sensors import safe_norm
 
 
 def wrap_pi(angle):

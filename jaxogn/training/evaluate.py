@@ -15,8 +15,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxogn import env, metrics
+from jaxogn import env
 from jaxogn.env import EnvParams
+from jaxogn.training import metrics
 
 EPISODE_FIELDS = ("return", "length", "success", "final_distance", "path_length", "cause")
 

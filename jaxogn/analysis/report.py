@@ -11,7 +11,7 @@ optional ``cost.json``; see ``rundir``) and writes under ``--out``:
 Scores (rliable, Agarwal et al. 2021): per (seed, target) the mean return over the
 trials, divided by the largest such mean reached by the ``normaliser`` method (the
 paper: TD3) at any checkpoint; without that method, by the largest over all runs.
-Runs are seeds, tasks are the targets. Bootstrap CIs come from ``jaxogn.stats``.
+Runs are seeds, tasks are the targets. Bootstrap CIs come from ``jaxogn.analysis.stats``.
 """
 
 from __future__ import annotations
@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxogn import stats
-from jaxogn.env import CAUSES
-from jaxogn.report_figures import (
+from jaxogn.analysis import stats
+from jaxogn.analysis.figures import (
     STEPS_LABEL,
     Arena,
     Band,
@@ -41,8 +40,9 @@ from jaxogn.report_figures import (
     navigation_figure,
     trajectories_figure,
 )
-from jaxogn.tables import markdown_table
-from jaxogn.task import AREA_HIGH, AREA_LOW, PAPER_REAL_WORLD_TARGETS, TaskParams
+from jaxogn.analysis.tables import markdown_table
+from jaxogn.env import CAUSES
+from jaxogn.task.params import AREA_HIGH, AREA_LOW, PAPER_REAL_WORLD_TARGETS, TaskParams
 
 EPISODE_ARRAYS = ("return", "length", "success", "final_distance", "path_length", "cause")
 TRAJECTORY_ARRAYS = ("positions", "yaw", "valid")
@@ -176,7 +176,7 @@ def build_report(
             TS vs TC and AmelPredSto vs vanilla per algorithm, where both runs exist.
         targets: target positions (m) of the trajectory figures, each matched to the
             nearest evaluation target; default: the paper's real-world targets.
-        seed, reps: bootstrap seed and replications (``jaxogn.stats``).
+        seed, reps: bootstrap seed and replications (``jaxogn.analysis.stats``).
         normaliser: method whose maximum mean return normalises the scores.
         trajectory_method: method of the trajectory figures (default: highest IQM).
         trajectory_seed: seed index whose trials are drawn.
@@ -338,8 +338,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _cost_from_config(config: dict) -> dict | None:
     """The complexity row of a run written by the train loop (None for other layouts)."""
+    from jaxogn.analysis.cost import complexity
     from jaxogn.config import TrainConfig
-    from jaxogn.cost import complexity
 
     fields = TrainConfig.__dataclass_fields__
     try:

@@ -32,9 +32,9 @@ import mujoco
 import numpy as np
 from PIL import Image
 
-from jaxogn.mjx_backend import crazyflie_mjcf
-from jaxogn.task import TaskParams
-from jaxogn.vehicle import VehicleParams
+from jaxogn.sim.mjx_backend import crazyflie_mjcf
+from jaxogn.sim.vehicle import VehicleParams
+from jaxogn.task.params import TaskParams
 
 GL_BACKENDS = ("egl", "osmesa", "glfw")
 CAMERAS = ("overview", "chase")
@@ -422,7 +422,7 @@ def render_trajectory(
 
 
 def episode_from_eval(data, seed: int, target: int, trial: int) -> dict[str, np.ndarray]:
-    """One episode of an evaluation file's arrays (as ``jaxogn.runner.eval_arrays``
+    """One episode of an evaluation file's arrays (as ``jaxogn.experiment.runner.eval_arrays``
     writes them: the pose after each agent step).
 
     Args:

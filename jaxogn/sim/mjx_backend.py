@@ -1,7 +1,7 @@
 """The MuJoCo XLA (MJX) rigid-body backend: the same vehicle as ``dynamics`` on MuJoCo.
 
 The vehicle is one free body with four thrust actuators on sites at the motor
-positions (``jaxogn/assets/crazyflie.xml``, written by ``crazyflie_mjcf`` from
+positions (``jaxogn/sim/assets/crazyflie.xml``, written by ``crazyflie_mjcf`` from
 ``VehicleParams`` so that both backends describe one vehicle). Each actuator's gear
 ``(0, 0, 1, 0, 0, spin * yaw_coeff)`` turns its control, the motor thrust in N, into
 a force along the body z axis at the motor and the propeller's reaction torque about
@@ -48,9 +48,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from jaxogn.dynamics import RigidBody, drag_force
+from jaxogn.sim.dynamics import RigidBody, drag_force
+from jaxogn.sim.vehicle import MOTOR_SPIN, VehicleParams, motor_positions
 from jaxogn.validation import concrete
-from jaxogn.vehicle import MOTOR_SPIN, VehicleParams, motor_positions
 
 # mujoco.mjx prints a notice when the optional warp backend is absent; we use MJX's
 # JAX implementation only, so the notice is noise.
@@ -122,7 +122,7 @@ def crazyflie_mjcf(params: VehicleParams | None = None, dt: float = DEFAULT_DT) 
         )
     lines = [
         '<mujoco model="crazyflie">',
-        "  <!-- Written by jaxogn.mjx_backend.crazyflie_mjcf from VehicleParams. -->",
+        "  <!-- Written by jaxogn.sim.mjx_backend.crazyflie_mjcf from VehicleParams. -->",
         '  <compiler angle="radian" autolimits="true"/>',
         f'  <option timestep="{_num(dt)}" integrator="Euler" jacobian="sparse" '
         f'gravity="0 0 {_num(-p["gravity"])}" density="0" viscosity="0">',
@@ -151,8 +151,8 @@ def crazyflie_mjcf(params: VehicleParams | None = None, dt: float = DEFAULT_DT) 
 
 
 def shipped_mjcf() -> str:
-    """Text of the shipped model ``jaxogn/assets/crazyflie.xml``."""
-    return resources.files("jaxogn").joinpath("assets", ASSET).read_text()
+    """Text of the shipped model ``jaxogn/sim/assets/crazyflie.xml``."""
+    return resources.files("jaxogn.sim").joinpath("assets", ASSET).read_text()
 
 
 @functools.cache

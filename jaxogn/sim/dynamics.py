@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxogn.vehicle import VehicleParams, body_wrench
+from jaxogn.sim.vehicle import VehicleParams, body_wrench
 
 
 @struct.dataclass

@@ -5,9 +5,9 @@ chunk's logs (one transfer), writes a ``metrics.jsonl`` line, evaluates at the
 protocol's checkpoints, saves orbax checkpoints and advances the progress bar.
 
 The runs are sharded over every visible device (or ``devices`` of them) and, in a
-multi-host job (``jaxogn.distributed``), over every process's devices; only process 0
+multi-host job (``jaxogn.training.distributed``), over every process's devices; only process 0
 writes files. A sweep trains every point in the one program and writes one run
-directory per point plus a side-by-side table (see ``jaxogn.rundir``).
+directory per point plus a side-by-side table (see ``jaxogn.experiment.rundir``).
 """
 
 from __future__ import annotations
@@ -20,12 +20,19 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxogn import distributed
-from jaxogn import sweep as sweeps
 from jaxogn.config import TrainConfig
-from jaxogn.evaluate import summarise
-from jaxogn.rundir import SWEEP_FILE, Checkpoints, RunDir, SweepDir, read_config, read_sweep
-from jaxogn.train import Trainer, TrainState, make_train
+from jaxogn.experiment.rundir import (
+    SWEEP_FILE,
+    Checkpoints,
+    RunDir,
+    SweepDir,
+    read_config,
+    read_sweep,
+)
+from jaxogn.training import distributed
+from jaxogn.training import sweep as sweeps
+from jaxogn.training.evaluate import summarise
+from jaxogn.training.trainer import Trainer, TrainState, make_train
 
 #: Per-step arrays stored at reduced precision (trajectories for figures).
 _HALF = ("positions", "yaw")
@@ -104,7 +111,7 @@ def run(
     devices: int | None = None,
     sweep: dict[str, list[float]] | None = None,
 ) -> tuple[TrainState, list[dict]]:
-    """Train ``config`` into ``out_dir`` (see ``jaxogn.rundir`` for the layout).
+    """Train ``config`` into ``out_dir`` (see ``jaxogn.experiment.rundir`` for the layout).
 
     Args:
         resume: continue from the last checkpoint of ``out_dir``.

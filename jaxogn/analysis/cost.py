@@ -14,8 +14,8 @@ import numpy as np
 
 from jaxogn.agents import make_agent
 from jaxogn.config import TrainConfig, make_config
-from jaxogn.sensors import OBS_DIMS
-from jaxogn.task import NUM_DISCRETE_ACTIONS
+from jaxogn.task.params import NUM_DISCRETE_ACTIONS
+from jaxogn.task.sensors import OBS_DIMS
 
 #: The configurations of the paper's complexity table (O_TS), in its order.
 PAPER_METHODS = (

@@ -1,0 +1,3 @@
+"""The ``jaxogn`` command line: every argparse parser lives here; library modules expose
+functions only.
+"""
