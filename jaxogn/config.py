@@ -11,21 +11,16 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-ALGOS = ("dqn", "td3", "sac")
-REPRS = ("none", "amelpred-det", "amelpred-sto", "spr", "ni")
-PRESETS = ("paper", "fast", "smoke")
-OBSERVATIONS = ("ts", "tc")
-BACKENDS = ("analytic", "mjx")
-#: Representations that need continuous actions (an actor) and cannot go with DQN.
-CONTINUOUS_ONLY_REPRS = ("spr", "ni")
+from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, OBSERVATIONS, REPRS, Method
 
-METHOD_NAMES = {"dqn": "DQN", "td3": "TD3", "sac": "SAC"}
-REPR_NAMES = {
-    "none": "",
-    "amelpred-det": "AmelPredDet",
-    "amelpred-sto": "AmelPredSto",
-    "spr": "SPR",
-    "ni": "Ni",
+PRESETS = ("paper", "fast", "smoke")
+#: Physics backends of the env (``jaxogn.env`` validates ``EnvParams.backend`` with it).
+BACKENDS = ("analytic", "mjx")
+#: What each preset is, for ``--help`` and the README.
+PRESET_HELP = {
+    "paper": "the paper's protocol: 1 env per seed, 450 000 steps in 50 chunks, SB3 defaults",
+    "fast": "throughput: 8 envs per seed, 2 gradient steps per iteration, batch 512",
+    "smoke": "a tiny run that finishes in seconds on a CPU (2 seeds, 2 000 steps, small nets)",
 }
 
 
@@ -178,14 +173,14 @@ class TrainConfig:
         return self.chunk_steps // self.num_envs
 
     @property
+    def method_id(self) -> Method:
+        """The ``Method`` of this run (algorithm, representation, observation)."""
+        return Method(self.agent.algo, self.repr.kind, self.observation)
+
+    @property
     def method(self) -> str:
         """Display name, e.g. 'TD3-AmelPredSto' or 'SAC/TC'."""
-        name = METHOD_NAMES[self.agent.algo]
-        if self.repr.kind != "none":
-            name += "-" + REPR_NAMES[self.repr.kind]
-        if self.observation == "tc":
-            name += "/TC"
-        return name
+        return self.method_id.name
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

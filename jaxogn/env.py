@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxogn.config import BACKENDS
 from jaxogn.pid import PIDParams, PIDState, pid_reset, pid_step
 from jaxogn.sim.dynamics import RigidBody, analytic_step, hovering_body, quat_to_euler
 from jaxogn.sim.vehicle import VehicleParams, motor_lag, pwm_to_thrust
@@ -35,7 +36,6 @@ from jaxogn.task.reward import reward_terms
 from jaxogn.task.sensors import OBS_DIMS, observe, safe_norm
 from jaxogn.validation import require_choice, require_positive
 
-BACKENDS = ("analytic", "mjx")
 OBSERVATIONS = tuple(OBS_DIMS)
 ACTION_TYPES = ("continuous", "discrete")
 

@@ -6,6 +6,7 @@ import re
 import pytest
 from PIL import Image
 
+from jaxogn.cli import grid as grid_cli
 from jaxogn.experiment import grid
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -33,7 +34,7 @@ def test_paper_grid_has_the_papers_fifteen_configurations():
 
 
 def test_unknown_method_is_a_one_line_error(capsys, tmp_path):
-    assert grid.main(["--preset", "smoke", "--only", "td4", "--out", str(tmp_path)]) == 2
+    assert grid_cli.main(["--preset", "smoke", "--only", "td4", "--out", str(tmp_path)]) == 2
     assert "unknown grid method" in capsys.readouterr().err
 
 
@@ -53,7 +54,7 @@ def test_smoke_grid_end_to_end(tmp_path, capsys):
         "--seeds",
         "2",
     ]
-    assert grid.main(argv) == 0
+    assert grid_cli.main(argv) == 0
     report = out / "report" / "report.md"
     text = report.read_text()
     links = re.findall(r"\]\(([^)]+)\)", text)
@@ -72,7 +73,7 @@ def test_smoke_grid_end_to_end(tmp_path, capsys):
             rows = list(csv.reader(f))[1:]
         assert {"TD3", "TD3-AmelPredSto"} <= {r[0] for r in rows}, name
     # a second call without --resume refuses; with --resume it skips both runs
-    assert grid.main(argv) == 2
+    assert grid_cli.main(argv) == 2
     capsys.readouterr()
-    assert grid.main([*argv, "--resume"]) == 0
+    assert grid_cli.main([*argv, "--resume"]) == 0
     assert capsys.readouterr().out.count("finished, skipped") == 2

@@ -9,6 +9,7 @@ import pytest
 from PIL import Image
 
 from jaxogn.analysis import render
+from jaxogn.cli import render as render_cli
 
 
 def _flight(n=4):
@@ -112,10 +113,10 @@ def test_no_gl_backend_is_a_clear_error(monkeypatch):
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):
-    assert render.main([str(tmp_path / "missing.npz")]) == 2
+    assert render_cli.main([str(tmp_path / "missing.npz")]) == 2
     assert "no such evaluation file" in capsys.readouterr().err
     np.savez(tmp_path / "e.npz", positions=np.zeros((1, 24, 1, 2, 3)))
-    assert render.main([str(tmp_path / "e.npz")]) == 2
+    assert render_cli.main([str(tmp_path / "e.npz")]) == 2
     assert "no 'yaw' array" in capsys.readouterr().err
 
 
@@ -171,7 +172,8 @@ def test_cli_renders_an_evaluation_episode(tmp_path, monkeypatch):
     out = tmp_path / "flight.gif"
     args = [str(tmp_path / "eval.npz"), "--target", "3", "--trial", "1", "--out", str(out)]
     assert (
-        render.main(args + ["--width", "48", "--height", "32", "--fps", "10", "--dt", "0.1"]) == 0
+        render_cli.main(args + ["--width", "48", "--height", "32", "--fps", "10", "--dt", "0.1"])
+        == 0
     )
     # The start and 3 samples 0.1 s apart at 10 fps: one frame per sample.
     frames = _frames(out)

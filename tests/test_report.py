@@ -9,7 +9,10 @@ import pytest
 from PIL import Image
 
 from jaxogn.analysis import report
+from jaxogn.analysis import runs as report_runs
+from jaxogn.analysis import styles as report_styles
 from jaxogn.analysis.cost import complexity
+from jaxogn.cli import report as report_cli
 from jaxogn.config import make_config
 from jaxogn.task.params import PAPER_REAL_WORLD_TARGETS, target_grid
 
@@ -181,7 +184,7 @@ def test_tables_have_expected_rows_and_columns(built):
         assert sum(fractions) == pytest.approx(1.0)
         assert fractions[1] + fractions[3] == pytest.approx(1.0)
     header, rows = read_csv(out / "tables" / "complexity.csv")
-    assert header == ["method", *report.COST_KEYS]
+    assert header == ["method", *report_runs.COST_KEYS]
     by_method = {r[0]: r[1:] for r in rows}
     assert by_method.pop("TD3") == ["777412", "773200", "258905", "257500"]  # its cost.json
     configs = {"TD3/TC": ("td3", "none", "tc"), "TD3-AmelPredSto": ("td3", "amelpred-sto", "ts")}
@@ -221,9 +224,9 @@ def test_metrics_table_is_last_checkpoint_mean_and_std_over_seeds(built):
 
 def test_families_pairs_and_order():
     methods = ["SAC/TC", "TD3-SPR", "TD3", "DQN-AmelPredDet", "SAC", "custom", "TD3-Ni"]
-    ordered = list(report.sort_methods({m: m for m in methods}))
+    ordered = list(report_styles.sort_methods({m: m for m in methods}))
     assert ordered == ["DQN-AmelPredDet", "TD3", "TD3-SPR", "TD3-Ni", "SAC", "SAC/TC", "custom"]
-    groups = report.families(ordered)
+    groups = report_styles.families(ordered)
     assert groups == {
         "Vanilla": ["TD3", "SAC"],
         "AmelPredDet": ["DQN-AmelPredDet"],
@@ -231,9 +234,9 @@ def test_families_pairs_and_order():
         "TS vs TC": ["TD3", "SAC", "SAC/TC"],
         "Other": ["custom"],
     }
-    assert report.default_pairs(ordered) == [("SAC", "SAC/TC")]
-    assert report.default_pairs(["DQN", "DQN-AmelPredSto"]) == [("DQN-AmelPredSto", "DQN")]
-    styles = report.method_styles(ordered)
+    assert report_styles.default_pairs(ordered) == [("SAC", "SAC/TC")]
+    assert report_styles.default_pairs(["DQN", "DQN-AmelPredSto"]) == [("DQN-AmelPredSto", "DQN")]
+    styles = report_styles.method_styles(ordered)
     assert len({s.colour for s in styles.values()}) == len(ordered)
     assert styles["SAC/TC"].linestyle == "--" and styles["SAC"].linestyle == "-"
 
@@ -242,7 +245,7 @@ def test_main_without_td3_falls_back_and_names_pairs(tmp_path, capsys):
     a = write_run(tmp_path / "sac", "sac", "none", "ts", 3)
     b = write_run(tmp_path / "sac_det", "sac", "amelpred-det", "ts", 4)
     out = tmp_path / "out"
-    status = report.main(
+    status = report_cli.main(
         [
             str(a),
             str(b),
@@ -273,7 +276,7 @@ def test_main_without_td3_falls_back_and_names_pairs(tmp_path, capsys):
 
 
 def test_main_missing_directory_exits_2_with_one_line(tmp_path, capsys):
-    status = report.main([str(tmp_path / "nope"), "--out", str(tmp_path / "out")])
+    status = report_cli.main([str(tmp_path / "nope"), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert status == 2
     assert err.count("\n") == 1 and "does not exist" in err
@@ -291,7 +294,9 @@ def test_main_missing_directory_exits_2_with_one_line(tmp_path, capsys):
 )
 def test_main_bad_arguments_exit_2(built, tmp_path, capsys, argv_tail, message):
     runs, _, _ = built
-    status = report.main([str(runs[0]), "--out", str(tmp_path / "o"), "--reps", "5", *argv_tail])
+    status = report_cli.main(
+        [str(runs[0]), "--out", str(tmp_path / "o"), "--reps", "5", *argv_tail]
+    )
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and message in err
 
@@ -303,7 +308,7 @@ def test_duplicate_methods_and_broken_files_are_rejected(tmp_path):
         report.build_report([a, b], tmp_path / "out", reps=5)
     (b / "metrics.jsonl").write_text("{not json\n")
     with pytest.raises(ValueError, match="metrics.jsonl:1"):
-        report.load_run(b)
+        report_runs.load_run(b)
     (a / "eval" / f"step_{STEPS[0]:07d}.npz").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="readable"):
-        report.load_run(a)
+        report_runs.load_run(a)

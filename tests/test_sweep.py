@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from tiny_runs import CLOSE, TINY, deterministic, lines, per_seed
 
-from jaxogn.analysis.report import load_run
+from jaxogn.analysis.runs import load_run
 from jaxogn.cli.main import main as cli
 from jaxogn.config import ConfigError, make_config
 from jaxogn.experiment import runner

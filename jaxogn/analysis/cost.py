@@ -13,25 +13,11 @@ import jax
 import numpy as np
 
 from jaxogn.agents import make_agent
+from jaxogn.analysis.tables import markdown_table
 from jaxogn.config import TrainConfig, make_config
+from jaxogn.methods import COST_TABLE
 from jaxogn.task.params import NUM_DISCRETE_ACTIONS
 from jaxogn.task.sensors import OBS_DIMS
-
-#: The configurations of the paper's complexity table (O_TS), in its order.
-PAPER_METHODS = (
-    ("dqn", "none"),
-    ("dqn", "amelpred-det"),
-    ("dqn", "amelpred-sto"),
-    ("sac", "none"),
-    ("sac", "spr"),
-    ("sac", "amelpred-det"),
-    ("sac", "amelpred-sto"),
-    ("td3", "none"),
-    ("td3", "spr"),
-    ("td3", "amelpred-det"),
-    ("td3", "amelpred-sto"),
-    ("td3", "ni"),
-)
 
 
 def _count(tree, first_of_twin: bool = False) -> tuple[int, int]:
@@ -82,34 +68,14 @@ def complexity(config: TrainConfig) -> dict:
 def paper_table(observation: str = "ts") -> list[dict]:
     """Rows for every method of the paper's table (defaults of the spec)."""
     return [
-        complexity(make_config(algo, rep, "paper", observation=observation))
-        for algo, rep in PAPER_METHODS
+        complexity(make_config(m.algo, m.repr, "paper", observation=observation))
+        for m in COST_TABLE
     ]
 
 
 def format_table(rows: list[dict]) -> str:
-    """Markdown table of complexity rows."""
-    lines = [
-        "| method | learning params | learning MACs | evaluation params | evaluation MACs |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['method']} | {r['learning_params']:,} | {r['learning_macs']:,} | "
-            f"{r['eval_params']:,} | {r['eval_macs']:,} |"
-        )
-    return "\n".join(lines).replace(",", " ")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``jaxogn cost [--obs ts|tc] [--json]``: print the table."""
-    import argparse
-    import json
-
-    p = argparse.ArgumentParser(prog="jaxogn cost", description=__doc__.split("\n")[0])
-    p.add_argument("--obs", choices=tuple(OBS_DIMS)[1:], default="ts")
-    p.add_argument("--json", action="store_true", help="print JSON instead of markdown")
-    args = p.parse_args(argv)
-    rows = paper_table(args.obs)
-    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
-    return 0
+    """Markdown table of complexity rows (thousands separated by spaces)."""
+    header = ["method", "learning params", "learning MACs", "evaluation params", "evaluation MACs"]
+    keys = ("learning_params", "learning_macs", "eval_params", "eval_macs")
+    body = [[r["method"], *(f"{r[k]:,}".replace(",", " ") for k in keys)] for r in rows]
+    return markdown_table(header, body, align="l" + "r" * len(keys))

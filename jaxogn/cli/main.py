@@ -17,126 +17,18 @@ import argparse
 import sys
 from pathlib import Path
 
-from jaxogn.config import ALGOS, BACKENDS, OBSERVATIONS, PRESETS, REPRS, ConfigError
-
-EXIT_USAGE = 2
-
-
-class UsageError(ValueError):
-    """Bad command-line input (exit status 2)."""
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
-
-
-#: Run fields settable from the command line: flag -> (TrainConfig field, type).
-RUN_FLAGS = {
-    "seeds": ("num_seeds", _positive_int),
-    "seed": ("seed", _nonneg_int),
-    "steps": ("total_steps", _positive_int),
-    "num_envs": ("num_envs", _positive_int),
-    "chunk_steps": ("chunk_steps", _positive_int),
-    "learning_starts": ("learning_starts", _nonneg_int),
-    "buffer_size": ("buffer_capacity", _positive_int),
-    "eval_trials": ("eval_trials", _positive_int),
-}
-AGENT_FLAGS = {"batch_size": ("batch_size", _positive_int), "lr": ("lr", _positive_float)}
-
-
-def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None:
-    """Flags that select and override a configuration."""
-    if single:
-        p.add_argument("--algo", choices=ALGOS, default="td3", help="RL algorithm")
-        p.add_argument("--repr", choices=REPRS, default="amelpred-sto", help="state representation")
-        p.add_argument(
-            "--obs",
-            choices=OBSERVATIONS,
-            default="ts",
-            help="observation: target sensors (ts) or target coordinates (tc)",
-        )
-    p.add_argument("--preset", choices=PRESETS, default="paper", help="run preset")
-    p.add_argument("--backend", choices=BACKENDS, default="analytic", help="physics backend")
-    for flag, (_, kind) in {**RUN_FLAGS, **AGENT_FLAGS}.items():
-        p.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
-    p.add_argument(
-        "--eval-chunks",
-        default=None,
-        help="comma-separated chunks after which to evaluate (default: preset's)",
-    )
-    p.add_argument(
-        "--checkpoint-every", type=_positive_int, default=5, help="chunks between checkpoints"
-    )
-    p.add_argument(
-        "--devices",
-        type=_positive_int,
-        default=None,
-        help="devices to shard the seeds over (default: all visible)",
-    )
-    p.add_argument("--resume", action="store_true", help="continue an existing run")
-    p.add_argument("--force", action="store_true", help="overwrite an existing run")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def config_from_args(args, algo: str, repr_kind: str, observation: str):
-    """Resolve a ``TrainConfig`` from parsed flags (raises ConfigError)."""
-    from jaxogn.config import make_config
-
-    run = {
-        field: getattr(args, flag)
-        for flag, (field, _) in RUN_FLAGS.items()
-        if getattr(args, flag) is not None
-    }
-    agent = {
-        field: getattr(args, flag)
-        for flag, (field, _) in AGENT_FLAGS.items()
-        if getattr(args, flag) is not None
-    }
-    if args.eval_chunks is not None:
-        try:
-            run["eval_chunks"] = tuple(int(c) for c in args.eval_chunks.split(",") if c)
-        except ValueError:
-            raise ConfigError(f"--eval-chunks must be integers, got {args.eval_chunks!r}") from None
-    return make_config(
-        algo,
-        repr_kind,
-        args.preset,
-        agent=agent,
-        observation=observation,
-        backend=args.backend,
-        **run,
-    )
+from jaxogn.cli.flags import (
+    EXIT_USAGE,
+    UsageError,
+    add_config_flags,
+    config_from_args,
+    positive_int,
+)
+from jaxogn.config import ConfigError
 
 
 def default_run_dir(config) -> Path:
-    slug = config.method.lower().replace("/", "-")
-    return Path("runs") / f"{slug}-{config.preset}"
+    return Path("runs") / f"{config.method_id.slug}-{config.preset}"
 
 
 def cmd_train(args) -> int:
@@ -222,44 +114,56 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="evaluate a checkpoint with the 24 x trials protocol")
     p.add_argument("checkpoint", help="run directory (latest checkpoint) or RUN/checkpoints/N")
-    p.add_argument("--trials", type=_positive_int, default=None)
-    p.add_argument("--devices", type=_positive_int, default=None)
+    p.add_argument("--trials", type=positive_int, default=None)
+    p.add_argument("--devices", type=positive_int, default=None)
     p.add_argument("--out", default=None, help="write the per-episode arrays to this .npz")
     p.set_defaults(func=cmd_eval)
 
-    for name, _, help_text in DELEGATED:  # parsed by their own modules (see main)
+    for name, help_text in DELEGATED.items():  # parsed by their own modules (see main)
         sub.add_parser(name, help=help_text)
     return parser
 
 
-#: Subcommands with their own argument parsers: (name, module with main(argv), help).
-DELEGATED = (
-    (
-        "grid",
-        "jaxogn.experiment.grid",
-        "train and evaluate every configuration of the paper, then report",
-    ),
-    ("report", "jaxogn.analysis.report", "statistics, figures and report.md from run directories"),
-    ("cost", "jaxogn.analysis.cost", "complexity table (params and MACs) of every method"),
-    ("render", "jaxogn.analysis.render", "replay an evaluated flight through MuJoCo's renderer"),
-    ("bench", "benchmarks.__main__", "the benchmark suite (run from a repository checkout)"),
-)
+#: Subcommands with their own argument parsers (``main(argv)`` in ``jaxogn.cli.<name>``,
+#: or the checkout's ``benchmarks`` package for bench): name -> help.
+DELEGATED = {
+    "grid": "train and evaluate every configuration of the paper, then report",
+    "report": "statistics, figures and report.md from run directories",
+    "cost": "complexity table (params and MACs) of every method",
+    "render": "replay an evaluated flight through MuJoCo's renderer",
+    "bench": "the benchmark suite (jaxogn bench, from a repository checkout)",
+}
 
 
-def _delegated_main(module: str):
+def _delegated_main(name: str):
+    """The ``main(argv)`` of subcommand ``name`` (imported on demand: each pulls in its
+    own dependencies, e.g. matplotlib for report, MuJoCo for render)."""
+    if name == "grid":
+        from jaxogn.cli import grid as module
+    elif name == "report":
+        from jaxogn.cli import report as module
+    elif name == "cost":
+        from jaxogn.cli import cost as module
+    elif name == "render":
+        from jaxogn.cli import render as module
+    else:
+        module = _benchmarks_main()
+    return module.main
+
+
+def _benchmarks_main():
+    """The benchmark suite of the repository checkout (not part of the package)."""
     import importlib
 
-    if module.startswith("benchmarks") and Path("benchmarks", "__main__.py").exists():
+    if Path("benchmarks", "__main__.py").exists():
         sys.path.insert(0, str(Path.cwd()))  # the console script's path lacks the checkout
     try:
-        return importlib.import_module(module).main
+        return importlib.import_module("benchmarks.__main__")
     except ModuleNotFoundError as e:
-        if module.startswith("benchmarks"):
-            raise UsageError(
-                "jaxogn bench needs the repository's benchmarks/ folder: run it "
-                "from a checkout of jaxogn (or python -m benchmarks)"
-            ) from e
-        raise
+        raise UsageError(
+            "jaxogn bench needs the repository's benchmarks/ folder: run it "
+            "from a checkout of jaxogn (or python -m benchmarks)"
+        ) from e
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -267,10 +171,9 @@ def main(argv: list[str] | None = None) -> int:
 
     initialize_distributed()  # multi-host when the standard variables are set
     argv = sys.argv[1:] if argv is None else list(argv)
-    delegated = {name: module for name, module, _ in DELEGATED}
-    if argv and argv[0] in delegated:
+    if argv and argv[0] in DELEGATED:
         try:
-            return _delegated_main(delegated[argv[0]])(argv[1:])
+            return _delegated_main(argv[0])(argv[1:])
         except UsageError as e:
             print(f"jaxogn {argv[0]}: error: {e}", file=sys.stderr)
             return EXIT_USAGE

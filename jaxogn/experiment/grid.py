@@ -1,6 +1,6 @@
 """``jaxogn grid``: every configuration of the paper, trained and evaluated, then reported.
 
-The paper's grid (15 configurations, ``PAPER_GRID``): DQN, TD3 and SAC each vanilla,
+The paper's grid (15 configurations, ``jaxogn.methods.PAPER_GRID``): DQN, TD3 and SAC each vanilla,
 with AmelPredDet and with AmelPredSto on O_TS; the three vanilla algorithms on O_TC;
 TD3-SPR, SAC-SPR and TD3-Ni. Each configuration trains all its seeds in one compiled
 program into ``OUT/<method>/``; configurations run one after another (their networks
@@ -11,37 +11,18 @@ The report (``jaxogn.analysis.report``) is written to ``OUT/report/``.
 
 from __future__ import annotations
 
-import argparse
 import shutil
-import sys
 import time
 from pathlib import Path
 
-from jaxogn.config import PRESETS, ConfigError, TrainConfig, make_config
-
-#: (algorithm, representation, observation) of every configuration in the paper.
-PAPER_GRID = (
-    ("dqn", "none", "ts"),
-    ("dqn", "amelpred-det", "ts"),
-    ("dqn", "amelpred-sto", "ts"),
-    ("td3", "none", "ts"),
-    ("td3", "amelpred-det", "ts"),
-    ("td3", "amelpred-sto", "ts"),
-    ("sac", "none", "ts"),
-    ("sac", "amelpred-det", "ts"),
-    ("sac", "amelpred-sto", "ts"),
-    ("dqn", "none", "tc"),
-    ("td3", "none", "tc"),
-    ("sac", "none", "tc"),
-    ("td3", "spr", "ts"),
-    ("sac", "spr", "ts"),
-    ("td3", "ni", "ts"),
-)
+from jaxogn.config import ConfigError, TrainConfig, make_config
+from jaxogn.methods import PAPER_GRID, Method
 
 
-def run_dir_name(config: TrainConfig) -> str:
-    """'TD3-AmelPredSto' -> 'td3-amelpredsto', 'SAC/TC' -> 'sac-tc'."""
-    return config.method.lower().replace("/", "-")
+def _slug(text: str) -> str:
+    """The slug of a method name or slug; other text lower-cased (reported as unknown)."""
+    method = Method.try_parse(text)
+    return method.slug if method else text.lower()
 
 
 def grid_configs(
@@ -49,16 +30,18 @@ def grid_configs(
 ) -> list[TrainConfig]:
     """The grid's configs with run-field overrides; ``only`` keeps methods by name
     (case-insensitive, e.g. ['TD3', 'sac-amelpredsto'])."""
-    configs = [make_config(a, r, preset, observation=o, **overrides) for a, r, o in PAPER_GRID]
+    configs = [
+        make_config(m.algo, m.repr, preset, observation=m.obs, **overrides) for m in PAPER_GRID
+    ]
     if only:
-        wanted = {w.lower().replace("/", "-") for w in only}
-        unknown = wanted - {run_dir_name(c) for c in configs}
+        wanted = {_slug(w) for w in only}
+        unknown = wanted - {c.method_id.slug for c in configs}
         if unknown:
-            names = ", ".join(run_dir_name(c) for c in configs)
+            names = ", ".join(c.method_id.slug for c in configs)
             raise ConfigError(
                 f"unknown grid method(s) {', '.join(sorted(unknown))}; choose from {names}"
             )
-        configs = [c for c in configs if run_dir_name(c) in wanted]
+        configs = [c for c in configs if c.method_id.slug in wanted]
     return configs
 
 
@@ -104,7 +87,7 @@ def run_grid(
     out.mkdir(parents=True, exist_ok=True)
     started, done_times = time.perf_counter(), []
     for i, config in enumerate(configs, start=1):
-        run = out / run_dir_name(config)
+        run = out / config.method_id.slug
         eta = ""
         if done_times:
             left = (len(configs) - i + 1) * sum(done_times) / len(done_times)
@@ -122,59 +105,6 @@ def run_grid(
     log(f"[grid] {len(configs)} configurations in {time.perf_counter() - started:.0f} s")
     if not report:
         return None
-    path = build_report([out / run_dir_name(c) for c in configs], out / "report", reps=reps)
+    path = build_report([out / c.method_id.slug for c in configs], out / "report", reps=reps)
     log(f"[grid] report: {path}")
     return path
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``jaxogn grid --preset paper [--out DIR] [--only M,...] [--seeds N] [--steps N]``."""
-    from jaxogn.analysis.report import ReportError
-    from jaxogn.cli.main import RUN_FLAGS
-    from jaxogn.experiment.rundir import RunDirError
-
-    p = argparse.ArgumentParser(prog="jaxogn grid", description=__doc__.split("\n")[0])
-    p.add_argument("--preset", choices=PRESETS, default="paper")
-    p.add_argument("--out", type=Path, default=None, help="grid directory (runs/grid-<preset>)")
-    p.add_argument("--only", default=None, help="comma-separated methods, e.g. td3,sac-tc")
-    for flag, (_, kind) in RUN_FLAGS.items():
-        p.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
-    p.add_argument("--eval-chunks", default=None, help="comma-separated chunks to evaluate")
-    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
-    p.add_argument("--devices", type=int, default=None, help="devices (default: all visible)")
-    p.add_argument("--no-report", action="store_true")
-    p.add_argument("--resume", action="store_true")
-    p.add_argument("--force", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
-    args = p.parse_args(argv)
-    overrides = {
-        field: getattr(args, flag)
-        for flag, (field, _) in RUN_FLAGS.items()
-        if getattr(args, flag) is not None
-    }
-    if args.eval_chunks:
-        try:
-            overrides["eval_chunks"] = tuple(int(c) for c in args.eval_chunks.split(",") if c)
-        except ValueError:
-            print(
-                f"jaxogn grid: error: --eval-chunks must be integers, got {args.eval_chunks!r}",
-                file=sys.stderr,
-            )
-            return 2
-    try:
-        configs = grid_configs(
-            args.preset, args.only.split(",") if args.only else None, **overrides
-        )
-        run_grid(
-            configs,
-            args.out or Path("runs") / f"grid-{args.preset}",
-            resume=args.resume,
-            force=args.force,
-            progress=not args.no_progress,
-            report=not args.no_report,
-            reps=args.reps,
-        )
-    except (ConfigError, RunDirError, ReportError) as e:
-        print(f"jaxogn grid: error: {e}", file=sys.stderr)
-        return 2
-    return 0

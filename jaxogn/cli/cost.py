@@ -1,0 +1,25 @@
+"""``jaxogn cost``: the complexity table of the paper's methods."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from jaxogn.analysis.cost import format_table, paper_table
+from jaxogn.task.sensors import OBS_DIMS
+
+DESCRIPTION = (
+    "Print the paper's complexity table: parameters and multiply-accumulates of every "
+    "method, for learning and for evaluation, counted from the initialised networks."
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``jaxogn cost [--obs ts|tc] [--json]``: print the table."""
+    p = argparse.ArgumentParser(prog="jaxogn cost", description=DESCRIPTION)
+    p.add_argument("--obs", choices=tuple(OBS_DIMS)[1:], default="ts")
+    p.add_argument("--json", action="store_true", help="print JSON instead of markdown")
+    args = p.parse_args(argv)
+    rows = paper_table(args.obs)
+    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    return 0

@@ -1,0 +1,54 @@
+"""``jaxogn grid``: every configuration of the paper, trained, evaluated and reported."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from jaxogn.analysis.report import ReportError
+from jaxogn.cli.flags import EXIT_USAGE, RUN_FLAGS, parse_eval_chunks, run_overrides
+from jaxogn.config import PRESETS, ConfigError
+from jaxogn.experiment.grid import grid_configs, run_grid
+from jaxogn.experiment.rundir import RunDirError
+
+DESCRIPTION = "Train and evaluate every configuration of the paper, then write the report."
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``jaxogn grid --preset paper [--out DIR] [--only M,...] [--seeds N] [--steps N]``."""
+    p = argparse.ArgumentParser(prog="jaxogn grid", description=DESCRIPTION)
+    p.add_argument("--preset", choices=PRESETS, default="paper")
+    p.add_argument("--out", type=Path, default=None, help="grid directory (runs/grid-<preset>)")
+    p.add_argument("--only", default=None, help="comma-separated methods, e.g. td3,sac-tc")
+    for flag, (_, kind) in RUN_FLAGS.items():
+        p.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
+    p.add_argument("--eval-chunks", default=None, help="comma-separated chunks to evaluate")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument("--devices", type=int, default=None, help="devices (default: all visible)")
+    p.add_argument("--no-report", action="store_true")
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--force", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        overrides = run_overrides(args)
+        eval_chunks = parse_eval_chunks(args.eval_chunks)
+        if eval_chunks is not None:
+            overrides["eval_chunks"] = eval_chunks
+        configs = grid_configs(
+            args.preset, args.only.split(",") if args.only else None, **overrides
+        )
+        run_grid(
+            configs,
+            args.out or Path("runs") / f"grid-{args.preset}",
+            resume=args.resume,
+            force=args.force,
+            progress=not args.no_progress,
+            report=not args.no_report,
+            reps=args.reps,
+        )
+    except (ConfigError, RunDirError, ReportError) as e:
+        print(f"jaxogn grid: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    return 0

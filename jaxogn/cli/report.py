@@ -1,0 +1,82 @@
+"""``jaxogn report RUN_DIRS... --out DIR``: statistics, figures and report.md."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from jaxogn.analysis.report import ReportError, build_report
+
+DESCRIPTION = "Statistics (rliable), figures, tables and report.md from run directories."
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises ``ReportError`` instead of printing usage and exiting."""
+
+    def error(self, message):
+        raise ReportError(message)
+
+
+def _pair(text: str) -> tuple[str, str]:
+    parts = text.split(":")
+    if len(parts) != 2 or not all(parts):
+        raise argparse.ArgumentTypeError(f"a pair is X:Y, got {text!r}")
+    return parts[0], parts[1]
+
+
+def _point(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a target is X,Y,Z in m, got {text!r}") from None
+    return x, y, z
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``jaxogn report`` command line; returns the exit status (2 on bad input)."""
+    parser = _Parser(prog="jaxogn report", description=DESCRIPTION)
+    parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
+    parser.add_argument("--out", type=Path, default=Path("report"), help="output directory")
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    parser.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    parser.add_argument("--normaliser", default="TD3", help="method whose max return normalises")
+    parser.add_argument(
+        "--pair",
+        action="append",
+        type=_pair,
+        metavar="X:Y",
+        help="probability-of-improvement pair (repeatable)",
+    )
+    parser.add_argument(
+        "--target",
+        action="append",
+        type=_point,
+        metavar="X,Y,Z",
+        help="trajectory target position in m (repeatable)",
+    )
+    parser.add_argument("--method", help="method of the trajectory figures (default: best IQM)")
+    parser.add_argument("--trajectory-seed", type=int, default=0, help="seed index drawn")
+    try:
+        args = parser.parse_args(argv)
+        path = build_report(
+            args.run_dirs,
+            args.out,
+            pairs=args.pair,
+            targets=args.target,
+            seed=args.seed,
+            reps=args.reps,
+            normaliser=args.normaliser,
+            trajectory_method=args.method,
+            trajectory_seed=args.trajectory_seed,
+        )
+    except (ValueError, OSError) as e:
+        print(f"jaxogn report: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
