@@ -24,6 +24,21 @@ PRESET_HELP = {
 }
 
 
+#: Per-run hyperparameters: name -> (config section, field). ``lr`` is the actor's,
+#: critic's and SAC temperature's Adam rate, ``repr_lr`` the representation's; ``tau``
+#: the actor/critic target rate, ``repr_tau`` the target encoder's; ``repr_coef`` the
+#: representation loss weight; ``gamma`` the discount. They are leaves of each run's
+#: ``AgentState.hparams`` (not program constants), so a sweep shares one program.
+HPARAMS = {
+    "lr": ("agent", "lr"),
+    "repr_lr": ("repr", "lr"),
+    "tau": ("agent", "tau"),
+    "repr_tau": ("repr", "tau"),
+    "repr_coef": ("repr", "coef"),
+    "gamma": ("agent", "gamma"),
+}
+
+
 class ConfigError(ValueError):
     """An invalid configuration, with a one-line reason."""
 
@@ -224,6 +239,12 @@ def _preset_fields(preset: str, algo: str) -> tuple[dict, dict, dict]:
     raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
 
 
+def hparams_of(agent: AgentConfig, representation: ReprConfig) -> dict[str, float]:
+    """The ``HPARAMS`` values of a config."""
+    sections = {"agent": agent, "repr": representation}
+    return {name: getattr(sections[s], f) for name, (s, f) in HPARAMS.items()}
+
+
 def make_config(
     algo: str = "td3",
     repr: str = "amelpred-sto",
@@ -280,22 +301,16 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         "target_update_interval": a.target_update_interval,
         "policy_delay": a.policy_delay,
         "lr": a.lr,
-        "latent_dim": r.latent_dim,
-        "hidden_dim": r.hidden_dim,
-        "model_hidden_dim": r.model_hidden_dim,
-        "repr lr": r.lr,
-        "temperature": r.temperature,
     }
     for name, value in positive.items():
         if not value > 0:
             raise ConfigError(f"{name} must be > 0, got {value}")
     if not a.hidden or min(a.hidden) <= 0:
         raise ConfigError(f"hidden sizes must be positive, got {a.hidden}")
-    for name, value in {"gamma": a.gamma, "tau": a.tau, "repr tau": r.tau}.items():
+    for name, value in {"gamma": a.gamma, "tau": a.tau}.items():
         if not 0 < value <= 1:
             raise ConfigError(f"{name} must be in (0, 1], got {value}")
-    if r.coef < 0:
-        raise ConfigError(f"representation loss weight (coef) must be >= 0, got {r.coef}")
+    check_repr_config(r)
     if cfg.learning_starts < 0:
         raise ConfigError(f"learning_starts must be >= 0, got {cfg.learning_starts}")
     if cfg.learning_starts > cfg.total_steps:
@@ -320,6 +335,27 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         )
     _check_task(cfg.task)
     return cfg
+
+
+def check_repr_config(r: ReprConfig) -> ReprConfig:
+    """Check the representation settings (``ConfigError``, one line); used by
+    ``validate`` and by ``make_representation`` for configs built by hand."""
+    positive = {
+        "latent_dim": r.latent_dim,
+        "hidden_dim": r.hidden_dim,
+        "model_hidden_dim": r.model_hidden_dim,
+        "repr lr": r.lr,
+        "temperature": r.temperature,
+        "min_std": r.min_std,
+    }
+    for name, value in positive.items():
+        if not value > 0:
+            raise ConfigError(f"{name} must be > 0, got {value}")
+    if not 0 < r.tau <= 1:
+        raise ConfigError(f"repr tau must be in (0, 1], got {r.tau}")
+    if r.coef < 0:
+        raise ConfigError(f"representation loss weight (coef) must be >= 0, got {r.coef}")
+    return r
 
 
 def _check_task(task: dict) -> None:

@@ -12,14 +12,14 @@ import numpy as np
 import optax
 import pytest
 
-from jaxogn.amelpred import (
+from jaxogn.config import ConfigError, ReprConfig
+from jaxogn.representations.losses import (
     diagonal_gaussian_kl,
     info_nce,
-    make_representation,
     normalised_l2,
     squared_l2,
 )
-from jaxogn.config import ConfigError, ReprConfig
+from jaxogn.representations.registry import make_representation
 
 LEARNED = ("amelpred-det", "amelpred-sto", "spr", "ni")
 KINDS = ("none", *LEARNED)

@@ -3,7 +3,7 @@
 import pytest
 
 from jaxogn.analysis import cost
-from jaxogn.cli.main import main as cli
+from jaxogn.cli import main as cli
 from jaxogn.config import make_config
 
 #: The spec's table (paper, O_TS): method -> (learning params, evaluation params).

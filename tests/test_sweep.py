@@ -15,7 +15,7 @@ import pytest
 from tiny_runs import CLOSE, TINY, deterministic, lines, per_seed
 
 from jaxogn.analysis.runs import load_run
-from jaxogn.cli.main import main as cli
+from jaxogn.cli import main as cli
 from jaxogn.config import ConfigError, make_config
 from jaxogn.experiment import runner
 from jaxogn.experiment.rundir import RunDirError, read_config, read_sweep

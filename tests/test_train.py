@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxogn.cli.main import main as cli
+from jaxogn.cli import main as cli
 from jaxogn.config import make_config
 from jaxogn.env import CAUSE
 from jaxogn.experiment import runner

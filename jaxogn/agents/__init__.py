@@ -6,8 +6,8 @@ from jaxogn.agents.base import Agent, AgentState
 from jaxogn.agents.dqn import DQN
 from jaxogn.agents.sac import SAC
 from jaxogn.agents.td3 import TD3
-from jaxogn.amelpred import make_representation
 from jaxogn.config import AgentConfig, ReprConfig
+from jaxogn.representations.registry import make_representation
 
 __all__ = ["Agent", "AgentState", "make_agent"]
 
@@ -22,12 +22,11 @@ def make_agent(
         action_dim: continuous action size (TD3/SAC) or number of actions (DQN).
         num_envs: envs per seed (DQN's target period counts env steps).
     """
-    discrete = agent.algo == "dqn"
-    rep = make_representation(representation, obs_dim, action_dim, discrete)
     if agent.algo == "dqn":
         algo = DQN(agent, action_dim, max(agent.target_update_interval // num_envs, 1))
     elif agent.algo == "td3":
         algo = TD3(agent, action_dim)
     else:
         algo = SAC(agent, action_dim)
+    rep = make_representation(representation, obs_dim, action_dim, algo.discrete)
     return Agent(algo=algo, repr=rep, repr_config=representation)

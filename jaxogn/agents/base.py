@@ -33,27 +33,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxogn.amelpred import Representation
-from jaxogn.config import AgentConfig, ReprConfig
-
-#: Per-run hyperparameters: name -> (config section, field). ``lr`` is the actor's,
-#: critic's and SAC temperature's Adam rate, ``repr_lr`` the representation's; ``tau``
-#: the actor/critic target rate, ``repr_tau`` the target encoder's; ``repr_coef`` the
-#: representation loss weight; ``gamma`` the discount.
-HPARAMS = {
-    "lr": ("agent", "lr"),
-    "repr_lr": ("repr", "lr"),
-    "tau": ("agent", "tau"),
-    "repr_tau": ("repr", "tau"),
-    "repr_coef": ("repr", "coef"),
-    "gamma": ("agent", "gamma"),
-}
-
-
-def hparams_of(agent: AgentConfig, representation: ReprConfig) -> dict[str, float]:
-    """The ``HPARAMS`` values of a config."""
-    sections = {"agent": agent, "repr": representation}
-    return {name: getattr(sections[s], f) for name, (s, f) in HPARAMS.items()}
+from jaxogn.config import HPARAMS, AgentConfig, ReprConfig, hparams_of
+from jaxogn.representations.base import Representation
 
 
 @struct.dataclass
@@ -73,23 +54,40 @@ class AgentState:
 
 
 class Algorithm(Protocol):
-    """What an algorithm module supplies (see ``dqn``, ``td3``, ``sac``)."""
+    """What an algorithm module supplies (see ``dqn``, ``td3``, ``sac``).
+
+    Attributes:
+        config: its settings.
+        discrete: whether it acts in a discrete action space.
+        has_actor: whether it has an actor (TD3, SAC) updated by ``actor_update``.
+        soft_targets: parameter groups whose targets move by Polyak after an actor step.
+    """
 
     config: AgentConfig
+    discrete: bool
+    has_actor: bool
     soft_targets: tuple[str, ...]
 
     def init(self, key, z_dim: int) -> tuple[dict, dict]: ...
+    def optimisers(self, hparams: dict) -> dict[str, optax.GradientTransformation]: ...
     def act(self, params: dict, z, key, progress, explore: bool): ...
     def td_target(self, params: dict, target: dict, z_next, batch: dict, key, gamma): ...
     def critic_loss(self, critic, z, action, target) -> tuple[Any, dict]: ...
     def actor_due(self, update_index): ...
-    def actor_loss(self, actor, params: dict, z, key) -> tuple[Any, dict]: ...
-    def on_iteration(self, params: dict, target: dict, iteration, tau) -> dict: ...
+    def actor_update(self, params, opt_state, z, key, txs) -> tuple[dict, dict, dict]: ...
+    def hard_target_due(self, iteration): ...
 
 
 def polyak(online, target, tau):
-    """SB3 convention: ``target <- (1 - tau) * target + tau * online``."""
-    return jax.tree.map(lambda o, t: (1.0 - tau) * t + tau * o, online, target)
+    """SB3 convention: ``target <- (1 - tau) * target + tau * online`` (optax's
+    ``incremental_update``)."""
+    return optax.incremental_update(online, target, tau)
+
+
+def select(pred, new, old):
+    """``new`` where the scalar ``pred`` holds, else ``old``, leaf by leaf (a masked
+    update without a conditional: both sides are computed)."""
+    return jax.tree.map(lambda n, o: jnp.where(pred, n, o), new, old)
 
 
 def adam(lr, max_grad_norm: float | None = None) -> optax.GradientTransformation:
@@ -100,7 +98,8 @@ def adam(lr, max_grad_norm: float | None = None) -> optax.GradientTransformation
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
 
 
-def _apply(tx: optax.GradientTransformation, grads, opt_state, params):
+def apply(tx: optax.GradientTransformation, grads, opt_state, params):
+    """One optimiser step: (new params, new optimiser state)."""
     updates, opt_state = tx.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state
 
@@ -118,13 +117,8 @@ class Agent:
         return self.algo.config
 
     def _optimisers(self, hparams: dict) -> dict[str, optax.GradientTransformation]:
-        lr = hparams["lr"]
-        txs = {"critic": adam(lr, self.config.max_grad_norm), "repr": adam(hparams["repr_lr"])}
-        if self.algo.soft_targets:
-            txs["actor"] = adam(lr)
-        if self.config.algo == "sac":
-            txs["log_alpha"] = adam(lr)
-        return txs
+        """The algorithm's optimisers and the representation's (its own rate)."""
+        return {**self.algo.optimisers(hparams), "repr": adam(hparams["repr_lr"])}
 
     def init(self, key, hparams: dict | None = None) -> AgentState:
         """Fresh parameters, targets (copies) and optimiser states; ``hparams`` (name
@@ -151,8 +145,15 @@ class Agent:
         z = self.repr.encode(state.params["repr"], obs, k_enc if explore else None)
         return self.algo.act(state.params, z, k_act, progress, explore)
 
-    def update(self, state: AgentState, batch: dict, key, update_index):
-        """One gradient step on ``batch`` (obs, action, reward, next_obs, terminated)."""
+    def update(self, state: AgentState, batch: dict, key, update_index, actor_due=None):
+        """One gradient step on ``batch`` (obs, action, reward, next_obs, terminated).
+
+        ``actor_due`` schedules the actor step (TD3's policy delay): None decides from
+        ``update_index`` with a ``lax.cond``; a Python bool includes or leaves out the
+        step statically (a loop that knows its schedule); a traced bool computes the
+        step and keeps it only where due (``select``, no conditional). All three give
+        the same result.
+        """
         k_target, k_repr, k_actor = jax.random.split(key, 3)
         params, target, opt_state, hp = state.params, state.target, state.opt_state, state.hparams
         txs = self._optimisers(hp)
@@ -173,48 +174,64 @@ class Agent:
         (_, metrics), (g_critic, g_repr) = jax.value_and_grad(
             joint_loss, argnums=(0, 1), has_aux=True
         )(params["critic"], params["repr"])
-        critic, opt_critic = _apply(txs["critic"], g_critic, opt_state["critic"], params["critic"])
-        online, opt_repr = _apply(txs["repr"], g_repr, opt_state["repr"], params["repr"])
+        critic, opt_critic = apply(txs["critic"], g_critic, opt_state["critic"], params["critic"])
+        online, opt_repr = apply(txs["repr"], g_repr, opt_state["repr"], params["repr"])
         params = {**params, "critic": critic, "repr": online}
         opt_state = {**opt_state, "critic": opt_critic, "repr": opt_repr}
-        target = {**target, "repr": self.repr.update_target(online, target["repr"], hp["repr_tau"])}
+        if self.repr_target_follows_online:
+            target = {
+                **target,
+                "repr": self.repr.update_target(online, target["repr"], hp["repr_tau"]),
+            }
         state = state.replace(params=params, target=target, opt_state=opt_state)
-        if self.algo.soft_targets:
-            state, actor_metrics = self._actor_step(state, batch, k_actor, update_index, txs)
+        if self.algo.has_actor:
+            state, actor_metrics = self._actor_step(state, batch, k_actor, update_index, actor_due)
             metrics = {**metrics, **actor_metrics}
         return state, metrics
 
-    def _actor_step(self, state: AgentState, batch, key, update_index, txs):
-        """Actor (+ temperature) step and soft target updates, when the schedule says."""
-        params = state.params
-        z = self.repr.actor_features(params["repr"], state.target["repr"], batch["obs"])
-        zeros = jax.eval_shape(lambda: self.algo.actor_loss(params["actor"], params, z, key)[1])
-        zeros = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), zeros)
+    @property
+    def repr_target_follows_online(self) -> bool:
+        """Whether the target encoder moves by Polyak after every gradient step; with
+        hard-copied targets (DQN) it is refreshed with the target Q-network instead, so
+        target encoder and target Q stay one snapshot (the authors' dqn_srl)."""
+        return self.algo.soft_targets != ()
+
+    def _actor_step(self, state: AgentState, batch, key, update_index, due):
+        """Actor (+ SAC's temperature) step and the soft target updates, on schedule."""
+        z = self.repr.actor_features(state.params["repr"], state.target["repr"], batch["obs"])
+        txs = self._optimisers(state.hparams)
 
         def step(state: AgentState):
-            params, target, opt_state = state.params, state.target, state.opt_state
-            grads, metrics = jax.grad(self.algo.actor_loss, has_aux=True)(
-                params["actor"], params, z, key
+            params, opt_state, metrics = self.algo.actor_update(
+                state.params, state.opt_state, z, key, txs
             )
-            actor, opt_actor = _apply(txs["actor"], grads, opt_state["actor"], params["actor"])
-            params, opt_state = {**params, "actor": actor}, {**opt_state, "actor": opt_actor}
-            if "log_alpha" in params:
-                g_alpha = jax.grad(self.algo.alpha_loss)(params["log_alpha"], metrics["logp"])
-                log_alpha, opt_alpha = _apply(
-                    txs["log_alpha"], g_alpha, opt_state["log_alpha"], params["log_alpha"]
-                )
-                params = {**params, "log_alpha": log_alpha}
-                opt_state = {**opt_state, "log_alpha": opt_alpha}
             tau = state.hparams["tau"]
             target = {
-                **target,
-                **{n: polyak(params[n], target[n], tau) for n in self.algo.soft_targets},
+                **state.target,
+                **{n: polyak(params[n], state.target[n], tau) for n in self.algo.soft_targets},
             }
             return state.replace(params=params, target=target, opt_state=opt_state), metrics
 
-        return jax.lax.cond(self.algo.actor_due(update_index), step, lambda s: (s, zeros), state)
+        def skip(state: AgentState):
+            shapes = jax.eval_shape(step, state)[1]
+            return state, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+        if due is None:
+            return jax.lax.cond(self.algo.actor_due(update_index), step, skip, state)
+        if isinstance(due, bool):
+            return step(state) if due else skip(state)
+        return select(due, step(state), skip(state))
 
     def on_iteration(self, state: AgentState, iteration) -> AgentState:
-        """Per env-iteration hook (DQN's hard target copy every N env steps)."""
-        target = self.algo.on_iteration(state.params, state.target, iteration, state.hparams["tau"])
-        return state.replace(target=target)
+        """Per env-iteration hook: hard target copies when due (DQN every N env steps;
+        the target encoder with them), as a select (no conditional)."""
+        due = self.algo.hard_target_due(iteration)
+        if due is None:
+            return state
+        params, target, tau = state.params, state.target, state.hparams["tau"]
+        copied = {"critic": polyak(params["critic"], target["critic"], tau)}
+        if not self.repr_target_follows_online:
+            copied["repr"] = {k: params["repr"][k] for k in target["repr"]}
+        return state.replace(
+            target={**target, **select(due, copied, {k: target[k] for k in copied})}
+        )

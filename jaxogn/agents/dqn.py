@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
-from jaxogn.agents.base import polyak
+from jaxogn.agents.base import adam
 from jaxogn.agents.networks import QNetwork
 from jaxogn.config import AgentConfig
 
@@ -30,7 +31,9 @@ class DQN:
     config: AgentConfig
     num_actions: int
     target_every: int
-    soft_targets: tuple[str, ...] = ()
+    discrete: ClassVar[bool] = True
+    has_actor: ClassVar[bool] = False
+    soft_targets: ClassVar[tuple[str, ...]] = ()
 
     @property
     def net(self) -> QNetwork:
@@ -39,6 +42,9 @@ class DQN:
     def init(self, key, z_dim: int):
         q = self.net.init(key, jnp.zeros((1, z_dim)))
         return {"critic": q}, {"critic": q}
+
+    def optimisers(self, hparams):
+        return {"critic": adam(hparams["lr"], self.config.max_grad_norm)}
 
     def act(self, params, z, key, progress, explore: bool):
         greedy = jnp.argmax(self.net.apply(params["critic"], z), axis=-1).astype(jnp.int32)
@@ -57,11 +63,7 @@ class DQN:
         q = self.net.apply(critic, z)
         return losses.dqn_loss(q, action, target), {"q": jnp.mean(jnp.max(q, axis=-1))}
 
-    def on_iteration(self, params, target, iteration, tau):
-        due = iteration % self.target_every == 0
-        critic = jax.lax.cond(
-            due,
-            lambda: polyak(params["critic"], target["critic"], tau),
-            lambda: target["critic"],
-        )
-        return {**target, "critic": critic}
+    def hard_target_due(self, iteration):
+        """The hard target copy (Q-network and target encoder) every ``target_every``
+        env iterations."""
+        return iteration % self.target_every == 0

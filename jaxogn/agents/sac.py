@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
+from jaxogn.agents.base import adam, apply
 from jaxogn.agents.networks import GaussianActor, TwinCritic, tanh_gaussian_sample
 from jaxogn.config import AgentConfig
 
@@ -18,7 +20,9 @@ class SAC:
 
     config: AgentConfig
     action_dim: int
-    soft_targets: tuple[str, ...] = ("critic",)
+    discrete: ClassVar[bool] = False
+    has_actor: ClassVar[bool] = True
+    soft_targets: ClassVar[tuple[str, ...]] = ("critic",)
 
     @property
     def actor(self) -> GaussianActor:
@@ -44,6 +48,10 @@ class SAC:
             "log_alpha": jnp.log(jnp.asarray(self.config.init_alpha, jnp.float32)),
         }
         return params, {"critic": critic}
+
+    def optimisers(self, hparams):
+        lr = hparams["lr"]
+        return {"critic": adam(lr), "actor": adam(lr), "log_alpha": adam(lr)}
 
     def _sample(self, actor, z, key):
         mean, log_std = self.actor.apply(actor, z)
@@ -79,5 +87,16 @@ class SAC:
     def alpha_loss(self, log_alpha, logp_mean):
         return losses.alpha_loss(log_alpha, logp_mean, self.target_entropy)
 
-    def on_iteration(self, params, target, iteration, tau):
-        return target
+    def actor_update(self, params, opt_state, z, key, txs):
+        """Actor step, then the temperature step on the actor's log-probabilities."""
+        grads, metrics = jax.grad(self.actor_loss, has_aux=True)(params["actor"], params, z, key)
+        actor, opt_actor = apply(txs["actor"], grads, opt_state["actor"], params["actor"])
+        g_alpha = jax.grad(self.alpha_loss)(params["log_alpha"], metrics["logp"])
+        log_alpha, opt_alpha = apply(
+            txs["log_alpha"], g_alpha, opt_state["log_alpha"], params["log_alpha"]
+        )
+        params = {**params, "actor": actor, "log_alpha": log_alpha}
+        return params, {**opt_state, "actor": opt_actor, "log_alpha": opt_alpha}, metrics
+
+    def hard_target_due(self, iteration):
+        return None

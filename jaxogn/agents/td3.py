@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
+from jaxogn.agents.base import adam, apply
 from jaxogn.agents.networks import DeterministicActor, TwinCritic
 from jaxogn.config import AgentConfig
 
@@ -18,7 +20,9 @@ class TD3:
 
     config: AgentConfig
     action_dim: int
-    soft_targets: tuple[str, ...] = ("critic", "actor")
+    discrete: ClassVar[bool] = False
+    has_actor: ClassVar[bool] = True
+    soft_targets: ClassVar[tuple[str, ...]] = ("critic", "actor")
 
     @property
     def actor(self) -> DeterministicActor:
@@ -33,6 +37,9 @@ class TD3:
         z, a = jnp.zeros((1, z_dim)), jnp.zeros((1, self.action_dim))
         params = {"actor": self.actor.init(k_actor, z), "critic": self.critic.init(k_critic, z, a)}
         return params, dict(params)
+
+    def optimisers(self, hparams):
+        return {"critic": adam(hparams["lr"]), "actor": adam(hparams["lr"])}
 
     def act(self, params, z, key, progress, explore: bool):
         action = self.actor.apply(params["actor"], z)
@@ -61,5 +68,10 @@ class TD3:
         loss = losses.td3_actor_loss(q1)
         return loss, {"actor_loss": loss}
 
-    def on_iteration(self, params, target, iteration, tau):
-        return target
+    def actor_update(self, params, opt_state, z, key, txs):
+        grads, metrics = jax.grad(self.actor_loss, has_aux=True)(params["actor"], params, z, key)
+        actor, opt_actor = apply(txs["actor"], grads, opt_state["actor"], params["actor"])
+        return {**params, "actor": actor}, {**opt_state, "actor": opt_actor}, metrics
+
+    def hard_target_due(self, iteration):
+        return None

@@ -16,8 +16,7 @@ from jaxogn.agents import make_agent
 from jaxogn.analysis.tables import markdown_table
 from jaxogn.config import TrainConfig, make_config
 from jaxogn.methods import COST_TABLE
-from jaxogn.task.params import NUM_DISCRETE_ACTIONS
-from jaxogn.task.sensors import OBS_DIMS
+from jaxogn.training.trainer import env_params
 
 
 def _count(tree, first_of_twin: bool = False) -> tuple[int, int]:
@@ -35,9 +34,8 @@ def _count(tree, first_of_twin: bool = False) -> tuple[int, int]:
 
 def complexity(config: TrainConfig) -> dict:
     """Learning and evaluation params and MACs of ``config``'s method."""
-    obs_dim = OBS_DIMS[config.observation]
-    action_dim = NUM_DISCRETE_ACTIONS if config.agent.algo == "dqn" else 4
-    agent = make_agent(config.agent, config.repr, obs_dim, action_dim, config.num_envs)
+    env = env_params(config)
+    agent = make_agent(config.agent, config.repr, env.obs_dim, env.action_dim, config.num_envs)
     state = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
     params, target = state.params, state.target
     learning = [

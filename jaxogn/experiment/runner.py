@@ -21,6 +21,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxogn.config import TrainConfig
+from jaxogn.experiment import sweep_summary
 from jaxogn.experiment.rundir import (
     SWEEP_FILE,
     Checkpoints,
@@ -30,7 +31,6 @@ from jaxogn.experiment.rundir import (
     read_sweep,
 )
 from jaxogn.training import distributed
-from jaxogn.training import sweep as sweeps
 from jaxogn.training.evaluate import summarise
 from jaxogn.training.trainer import Trainer, TrainState, make_train
 
@@ -225,10 +225,10 @@ def run(
 
 def _write_summary(root: SweepDir, writer: bool) -> None:
     """sweep.md and sweep.csv from every point's metrics.jsonl; print the table."""
-    header, rows = sweeps.summary({out.label: out.records() for out in root.runs})
-    table = sweeps.markdown(header, rows)
+    header, rows = sweep_summary.summary({out.label: out.records() for out in root.runs})
+    table = sweep_summary.markdown(header, rows)
     root.write("sweep.md", f"# Sweep\n\nLast evaluation, mean +/- std over seeds.\n\n{table}")
-    root.write("sweep.csv", sweeps.csv(header, rows))
+    root.write("sweep.csv", sweep_summary.csv(header, rows))
     if writer:
         tqdm.write(table.rstrip())
 

@@ -4,7 +4,7 @@
     points = expand(config, sweep)                # ((label, config), ...) per value
 
 The sweepable values (``SWEEPABLE``) are the per-run hyperparameters of
-``jaxogn.agents.base.HPARAMS``: they live in each run's ``AgentState.hparams``, so
+``jaxogn.config.HPARAMS``: they live in each run's ``AgentState.hparams``, so
 configs that differ only in them share shapes and code. Several names form their
 Cartesian product, in the order given. Run (point p, seed i) uses the key of seed i
 of the separate run of point p's config, so each point trains exactly as that run.
@@ -16,11 +16,7 @@ import dataclasses
 import itertools
 import math
 
-import numpy as np
-
-from jaxogn.agents.base import HPARAMS
-from jaxogn.analysis.tables import markdown_table
-from jaxogn.config import ConfigError, TrainConfig, validate
+from jaxogn.config import HPARAMS, ConfigError, TrainConfig, validate
 
 SWEEPABLE = tuple(HPARAMS)
 _USAGE = f"expected NAME=V1,V2,... with NAME one of {', '.join(SWEEPABLE)}"
@@ -109,36 +105,3 @@ def expand(config: TrainConfig, sweep: dict | None) -> tuple[tuple[str, TrainCon
         except ConfigError as e:
             raise ConfigError(f"sweep {name}: {e}") from None
     return tuple(points)
-
-
-def summary(runs: dict[str, list[dict]]) -> tuple[list[str], list[list[str]]]:
-    """Side-by-side table of a sweep: point -> its metrics records (metrics.jsonl).
-
-    One row per point: the last evaluation's SR, SPL, DTS and return, and the last
-    chunk's training episode return, each mean +/- std over seeds ('-' before any).
-    """
-    header = ["point", "step", "SR", "SPL", "DTS", "return", "train return"]
-    rows = []
-    for name, records in runs.items():
-        evals = [r for r in records if r["kind"] == "eval"]
-        chunks = [r for r in records if r["kind"] == "chunk"]
-        last = evals[-1] if evals else None
-        row = [name, str(last["step"]) if last else "-"]
-        row += [_mean_std(last[k]) if last else "-" for k in ("sr", "spl", "dts", "return")]
-        row.append(_mean_std(chunks[-1]["episode_return"]) if chunks else "-")
-        rows.append(row)
-    return header, rows
-
-
-def _mean_std(values) -> str:
-    v = np.asarray(values, float)
-    return f"{np.mean(v):.3f} +/- {np.std(v):.3f}"
-
-
-def markdown(header: list[str], rows: list[list[str]]) -> str:
-    """The summary as a markdown table (newline-terminated)."""
-    return markdown_table(header, rows) + "\n"
-
-
-def csv(header: list[str], rows: list[list[str]]) -> str:
-    return "\n".join(",".join(f'"{c}"' for c in r) for r in [header, *rows]) + "\n"

@@ -36,8 +36,7 @@ from jax.sharding import Mesh
 
 from jaxogn import replay
 from jaxogn.agents import Agent, AgentState, make_agent
-from jaxogn.agents.base import HPARAMS, hparams_of
-from jaxogn.config import TrainConfig
+from jaxogn.config import HPARAMS, TrainConfig, hparams_of
 from jaxogn.env import EnvParams
 from jaxogn.envs import wrappers
 from jaxogn.envs.wrappers import AutoResetState
@@ -76,7 +75,7 @@ def env_params(config: TrainConfig) -> EnvParams:
         task=make_task(config.task),
         observation=config.observation,
         backend=config.backend,
-        action_type="discrete" if config.agent.algo == "dqn" else "continuous",
+        action_type="discrete" if config.method_id.discrete else "continuous",
     )
 
 
