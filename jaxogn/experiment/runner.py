@@ -32,7 +32,7 @@ from jaxogn.experiment.rundir import (
 )
 from jaxogn.training import distributed
 from jaxogn.training.evaluate import summarise
-from jaxogn.training.trainer import Trainer, TrainState, make_train
+from jaxogn.training.trainer import Trainer, TrainState, combine, make_train
 
 #: Per-step arrays stored at reduced precision (trajectories for figures).
 _HALF = ("positions", "yaw")
@@ -171,8 +171,10 @@ def run(
 
     try:
         t0 = time.perf_counter()
-        run_chunk = trainer.chunk.lower(state).compile()
+        bar.set_description(f"{config.method} (compiling)")
+        run_block = trainer.block.lower(state).compile()
         evaluate = trainer.evaluate.lower(state).compile()
+        bar.set_description(config.method)
         compiled = {
             "kind": "compile",
             "chunk": start,
@@ -187,12 +189,12 @@ def run(
             emit(p, compiled)
         for chunk in range(start + 1, end + 1):
             t0 = time.perf_counter()
-            state, logs = run_chunk(state)
-            logs = distributed.fetch(logs)
+            first_iteration = (chunk - 1) * config.iterations_per_chunk
+            state, logs = _run_chunk(trainer, run_block, state, bar)
+            logs["updates"] = trainer.chunk_updates(first_iteration)
             seconds = time.perf_counter() - t0
             for p in range(len(outputs)):
                 emit(p, chunk_record(trainer, _point(logs, trainer.point_runs(p)), chunk, seconds))
-            bar.update(config.chunk_steps)
             bar.set_postfix(
                 steps_s=f"{records[-1]['steps_per_s']:.0f}",
                 ret=f"{np.mean(logs['episode_return']):.1f}",
@@ -221,6 +223,23 @@ def run(
             out.close()
         checkpoints.close()
     return state, records
+
+
+def _run_chunk(trainer: Trainer, run_block, state: TrainState, bar):
+    """One chunk as ``blocks_per_chunk`` compiled blocks; the progress bar advances per
+    block. The next block is queued before the last one's sums are fetched, so the
+    device never waits for the host. Returns (state, the chunk's host logs)."""
+    steps = trainer.block_iterations * trainer.config.num_envs
+    sums, pending = [], None
+    for _ in range(trainer.blocks_per_chunk):
+        state, block_sums = run_block(state)
+        if pending is not None:
+            sums.append(distributed.fetch(pending))
+            bar.update(steps)
+        pending = block_sums
+    sums.append(distributed.fetch(pending))
+    bar.update(steps)
+    return state, jax.tree.map(np.asarray, combine(sums))
 
 
 def _write_summary(root: SweepDir, writer: bool) -> None:

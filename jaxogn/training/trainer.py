@@ -2,51 +2,67 @@
 
     trainer = make_train(config)
     state = trainer.init()                      # one pytree: every seed's run
-    state, logs = trainer.chunk(state)          # one jitted lax.scan of env iterations
+    state, sums = trainer.block(state)          # one jitted lax.scan of env iterations
+    state, logs = trainer.chunk(state)          # a whole chunk (its blocks), with its logs
     results = trainer.evaluate(state)           # the 24 x trials protocol, every seed
 
 or, as one pure function, ``trainer.train(key)`` (chunks and evaluations, jittable).
 
 One env iteration of one seed: act on ``num_envs`` envs (uniform random actions until
 ``learning_starts`` transitions), step them with auto-reset, add the transitions to the
-seed's replay buffer, run the DQN target hook, and, when due, ``gradient_steps``
+seed's replay buffer, run the hard-target hook (DQN), and, when due, ``gradient_steps``
 updates. Seeds are a ``vmap`` axis of the state; the iteration counter is unbatched and
-shared, so every gate (learning starts, train frequency, policy delay, target copies)
-is a real ``lax.cond`` under ``vmap``.
+shared.
 
-The run axis: ``make_train(config, sweep=..., mesh=...)`` trains every point of a
-hyperparameter sweep (``jaxogn.training.sweep``) times ``num_seeds`` seeds; run ``p * S + i`` is
-point p's seed i and uses ``split(PRNGKey(seed), S)[i]``, the key of seed i of the
-separate run. The axis is sharded over ``mesh`` (``jaxogn.training.distributed``) and padded to
-a multiple of its device count with runs of keys ``split(PRNGKey(seed), S + P)[S:]``;
-chunk logs and evaluation results hold the real runs only (replicated, for the host).
+Two loop structures compute the same thing (``make_train(..., loop=...)``):
+
+- ``fused`` (accelerators): no conditional inside an iteration. The scan body is a
+  static *period* of iterations (``Schedule``): TD3's policy delay 2 at one update per
+  iteration is a body of two iterations, the second with the actor step; DQN's
+  ``train_freq`` 4 a body of four env steps and one update. The learning-starts gate,
+  random-vs-policy actions and DQN's target copies are selects (both sides computed,
+  ``jnp.where``): on a GPU every ``lax.cond`` predicate is a device-to-host sync after
+  which each following kernel pays its full launch latency.
+- ``reference`` (the CPU default): every gate a ``lax.cond`` on the shared counter, so
+  skipped work costs nothing; the form the loop had first, kept as the CPU path and as
+  the reference the fused loop is tested against.
+
+A chunk runs as ``block_iterations``-long compiled blocks (``block``), so the host can
+show progress and stop within about a second of work; block logs are sums that the
+host adds up (``combine``).
 """
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 from jax.sharding import Mesh
 
 from jaxogn import replay
 from jaxogn.agents import Agent, AgentState, make_agent
-from jaxogn.config import HPARAMS, TrainConfig, hparams_of
+from jaxogn.agents.base import select
+from jaxogn.config import TrainConfig
 from jaxogn.env import EnvParams
 from jaxogn.envs import wrappers
 from jaxogn.envs.wrappers import AutoResetState
 from jaxogn.task.params import make_task
 from jaxogn.training import distributed
 from jaxogn.training.evaluate import run_episodes
+from jaxogn.training.layout import RunLayout
 from jaxogn.training.sweep import expand as sweep_points
 
 #: How many times each jitted function body was traced (the compile-once contract).
 TRACE_COUNTS: Counter = Counter()
+LOOPS = ("auto", "fused", "reference")
+#: Iterations per compiled block: the most that keeps a block near a second of work at
+#: the paper's shape (about 20 ms per iteration on a 2-core CPU, 0.2-2 ms on a GPU).
+BLOCK_TARGET = {"cpu": 50, "accelerator": 1000}
 
 
 @struct.dataclass
@@ -76,21 +92,81 @@ def env_params(config: TrainConfig) -> EnvParams:
         observation=config.observation,
         backend=config.backend,
         action_type="discrete" if config.method_id.discrete else "continuous",
+        unroll_periods=jax.default_backend() != "cpu",
     )
+
+
+def first_update(config: TrainConfig) -> int:
+    """The first env iteration with updates: learning starts, on the train frequency."""
+    freq = config.agent.train_freq
+    iterations = math.ceil(config.learning_starts / config.num_envs)
+    return math.ceil(iterations / freq) * freq
 
 
 def updates_before(config: TrainConfig, iteration):
     """Gradient updates done before env iteration ``iteration`` (closed form)."""
     freq = config.agent.train_freq
-    first = -(-config.learning_starts // config.num_envs)
-    first = -(-first // freq) * freq
-    calls = jnp.maximum(0, (iteration - first + freq - 1) // freq)
+    calls = jnp.maximum(0, (iteration - first_update(config) + freq - 1) // freq)
     return calls * config.agent.gradient_steps
 
 
-def _masked_mean(values, mask, axis=0):
-    mask = mask.astype(jnp.float32)
-    return jnp.sum(values * mask, axis) / jnp.maximum(jnp.sum(mask, axis), 1.0)
+@dataclass(frozen=True)
+class Schedule:
+    """The static structure of the fused loop's scan body.
+
+    Attributes:
+        period: env iterations per scan trip.
+        updates: per body position, whether it may update (static), or None when the
+            train-frequency gate must be traced (a period of 1 that does not divide it).
+        actor: per update position and gradient step, the actor step statically due
+            (True/False), or None where the policy delay cannot be aligned with the
+            body (then a traced select).
+    """
+
+    period: int
+    updates: tuple[bool | None, ...]
+    actor: tuple[tuple[bool | None, ...], ...]
+
+
+def schedule(config: TrainConfig, has_actor: bool) -> Schedule:
+    """The longest aligned body (see ``Schedule``): ``train_freq * m`` iterations with
+    ``m`` making its updates a whole number of policy-delay periods, when chunks and the
+    first update fall on body boundaries; shorter bodies with traced gates otherwise."""
+    a = config.agent
+    freq, steps, delay = a.train_freq, a.gradient_steps, a.policy_delay
+    per_chunk, first = config.iterations_per_chunk, first_update(config)
+    m = delay // math.gcd(steps, delay) if has_actor else 1
+    period = freq * m
+    if per_chunk % period == 0 and first % period == 0:
+        updates = tuple(j % freq == 0 for j in range(period))
+        actor = tuple(
+            tuple(((j // freq) * steps + g + 1) % delay == 0 for g in range(steps))
+            for j in range(period)
+        )
+        return Schedule(period, updates, actor)
+    if per_chunk % freq == 0:
+        updates = tuple(j == 0 for j in range(freq))
+        return Schedule(freq, updates, ((None,) * steps,) * freq)
+    return Schedule(1, (None,), ((None,) * steps,))
+
+
+def _masked_sum(values, mask, axis=0):
+    return jnp.sum(jnp.where(mask, values, jnp.zeros_like(values)), axis)
+
+
+def combine(block_sums: list[dict]) -> dict:
+    """A chunk's logs from its blocks' sums (host or device arrays): masked means of
+    the losses over updating iterations and of the episode stats over finished
+    episodes, and the episode count."""
+    total = jax.tree.map(lambda *x: sum(x[1:], x[0]), *block_sums)
+    updated = jnp.maximum(total["updated"], 1.0)
+    done = jnp.maximum(total["episodes"], 1.0)
+    return {
+        "losses": jax.tree.map(lambda x: x / updated, total["losses"]),
+        "episodes": total["episodes"],
+        "episode_return": total["episode_return"] / done,
+        "episode_success": total["episode_success"] / done,
+    }
 
 
 @dataclass(frozen=True)
@@ -100,75 +176,54 @@ class Trainer:
     Attributes:
         config: the configuration (``num_seeds`` seeds per sweep point).
         env, agent: built from it (static).
-        points: (label, config) per sweep point; one unlabelled point without a sweep.
-        mesh: the devices of the run axis.
+        layout: the run axis (sweep points x seeds, padding, mesh).
+        loop: 'fused' or 'reference' (see module docstring).
+        block_iterations: env iterations per compiled block (divides a chunk).
     """
 
     config: TrainConfig
     env: EnvParams
     agent: Agent
-    points: tuple[tuple[str, TrainConfig], ...]
-    mesh: Mesh
+    layout: RunLayout
+    loop: str
+    block_iterations: int
 
-    # ---- the run axis -----------------------------------------------------------------
+    # ---- the run axis (``layout``) -----------------------------------------------------
+    @property
+    def points(self) -> tuple[tuple[str, TrainConfig], ...]:
+        return self.layout.points
+
+    @property
+    def mesh(self) -> Mesh:
+        return self.layout.mesh
+
     @property
     def num_runs(self) -> int:
-        """Real runs: sweep points x seeds."""
-        return len(self.points) * self.config.num_seeds
+        return self.layout.num_runs
 
     @property
     def padded_runs(self) -> int:
-        """Length of the run axis: ``num_runs`` up to a multiple of the device count."""
-        return distributed.padded(self.num_runs, self.mesh)
+        return self.layout.padded_runs
 
     def point_runs(self, point: int) -> slice:
-        """The runs of sweep point ``point`` (its seeds in order)."""
-        s = self.config.num_seeds
-        return slice(point * s, (point + 1) * s)
+        return self.layout.point_runs(point)
 
     def run_keys(self, key):
-        """Raw key data of every run (padded_runs, 2): seed i of each point uses
-        ``split(key, S)[i]``; padding runs ``split(key, S + P)[S:]``."""
-        s, pad = self.config.num_seeds, self.padded_runs - self.num_runs
-        keys = jnp.tile(jax.random.split(key, s), (len(self.points), 1))
-        return jnp.concatenate([keys, jax.random.split(key, s + pad)[s:]])
-
-    def run_hparams(self) -> dict[str, np.ndarray]:
-        """Every run's ``HPARAMS`` (padded_runs,) float32; padding takes point 0's."""
-        values = [hparams_of(c.agent, c.repr) for _, c in self.points]
-        per_run = [v for v in values for _ in range(self.config.num_seeds)]
-        per_run += [values[0]] * (self.padded_runs - self.num_runs)
-        return {n: np.asarray([v[n] for v in per_run], np.float32) for n in HPARAMS}
+        return self.layout.run_keys(key)
 
     @property
     def state_sharding(self) -> TrainState:
         """Shardings of the state: runs split over the mesh, the counter replicated."""
-        return TrainState(
-            seeds=distributed.run_sharding(self.mesh),
-            iteration=distributed.replicated(self.mesh),
-        )
+        return self.layout.shardings(TrainState, "seeds")
 
     def abstract_state(self, runs: int | None = None) -> TrainState:
-        """Shapes, dtypes and shardings (``jax.ShapeDtypeStruct`` leaves) of this
-        trainer's state, or, given ``runs``, of a state of ``runs`` runs replicated on
-        every device (to restore a checkpoint saved with another layout)."""
-        shape = jax.eval_shape(self._init, jax.random.PRNGKey(0))
-        whole = distributed.replicated(self.mesh)
-        if runs is None:
-            runs, sharding = self.padded_runs, distributed.run_sharding(self.mesh)
-        else:
-            sharding = whole
-        seeds = jax.tree.map(
-            lambda x: jax.ShapeDtypeStruct((runs, *x.shape[1:]), x.dtype, sharding=sharding),
-            shape.seeds,
-        )
-        iteration = jax.ShapeDtypeStruct((), shape.iteration.dtype, sharding=whole)
-        return TrainState(seeds=seeds, iteration=iteration)
+        """Shapes, dtypes and shardings of this trainer's state, or of a replicated
+        state of ``runs`` runs (see ``RunLayout.abstract``)."""
+        return self.layout.abstract(jax.eval_shape(self._init, jax.random.PRNGKey(0)), runs)
 
-    def _real(self, tree):
-        """The real runs of a run-axis pytree, replicated (small outputs for the host)."""
-        tree = jax.tree.map(lambda x: x[: self.num_runs], tree)
-        return jax.lax.with_sharding_constraint(tree, distributed.replicated(self.mesh))
+    def take_runs(self, state: TrainState, runs) -> TrainState:
+        """This trainer's state from runs ``runs`` of a state of any layout."""
+        return self.layout.take(state, runs, self.state_sharding)
 
     # ---- initialisation -------------------------------------------------------------
     def init_seed(self, key, hparams: dict | None = None) -> SeedState:
@@ -186,7 +241,7 @@ class Trainer:
         return SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=k_run)
 
     def _init(self, key) -> TrainState:
-        seeds = jax.vmap(self.init_seed)(self.run_keys(key), self.run_hparams())
+        seeds = jax.vmap(self.init_seed)(self.run_keys(key), self.layout.run_hparams())
         state = TrainState(seeds=seeds, iteration=jnp.zeros((), jnp.int32))
         return jax.lax.with_sharding_constraint(state, self.state_sharding)
 
@@ -213,27 +268,45 @@ class Trainer:
             return jax.random.randint(key, (n,), 0, self.env.action_dim)
         return jax.random.uniform(key, (n, self.env.action_dim), minval=-1.0, maxval=1.0)
 
-    def _update(self, agent: AgentState, buffer, key, iteration):
-        """``gradient_steps`` updates on fresh batches; returns mean metrics."""
+    def _update(self, agent: AgentState, buffer, key, iteration, actor_due):
+        """``gradient_steps`` updates on fresh batches; returns mean metrics.
+        ``actor_due``: None (the agent's ``lax.cond``), or per step a static bool or
+        None (a traced select)."""
         base = updates_before(self.config, iteration)
-
-        def one(agent, inputs):
-            g, k = inputs
-            batch = replay.sample(buffer, k, self.config.agent.batch_size)
-            return self.agent.update(agent, batch, k, base + g)
-
         steps = self.config.agent.gradient_steps
-        agent, logs = jax.lax.scan(one, agent, (jnp.arange(steps), jax.random.split(key, steps)))
-        return agent, jax.tree.map(lambda x: jnp.mean(x, 0), logs)
+        keys = jax.random.split(key, steps)
 
-    def _iteration(self, seed: SeedState, iteration):
+        def one(agent, g, k, due):
+            batch = replay.sample(buffer, k, self.config.agent.batch_size)
+            if due is None and actor_due is not None:
+                due = self.agent.algo.actor_due(base + g)
+            return self.agent.update(agent, batch, k, base + g, due)
+
+        if actor_due is None:
+            agent, logs = jax.lax.scan(
+                lambda a, x: one(a, x[0], x[1], None), agent, (jnp.arange(steps), keys)
+            )
+            return agent, jax.tree.map(lambda x: jnp.mean(x, 0), logs)
+        logs = []
+        for g in range(steps):
+            agent, log = one(agent, g, keys[g], actor_due[g])
+            logs.append(log)
+        return agent, jax.tree.map(lambda *x: jnp.mean(jnp.stack(x), 0), *logs)
+
+    def _zero_logs(self, agent, buffer, key, iteration):
+        shapes = jax.eval_shape(self._update, agent, buffer, key, iteration, None)[1]
+        return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+    def _env_step(self, seed: SeedState, iteration, fused: bool):
+        """Act, step the envs, store the transitions; (seed, keys for the update, out)."""
         cfg = self.config
         key, k_act, k_env, k_upd = jax.random.split(seed.key, 4)
         progress = iteration * cfg.num_envs / cfg.total_steps
-        actions = jax.lax.cond(
-            iteration * cfg.num_envs < cfg.learning_starts,
-            lambda: self._random_actions(k_act),
-            lambda: self.agent.act(seed.agent, seed.obs, k_act, progress, True),
+        warm = iteration * cfg.num_envs < cfg.learning_starts
+        random = lambda: self._random_actions(k_act)
+        policy = lambda: self.agent.act(seed.agent, seed.obs, k_act, progress, True)
+        actions = (
+            jnp.where(warm, random(), policy()) if fused else jax.lax.cond(warm, random, policy)
         )
         obs, env_state, reward, term, trunc, info = jax.vmap(
             wrappers.step, in_axes=(0, 0, 0, None)
@@ -243,48 +316,103 @@ class Trainer:
             self._transition(seed.obs, actions, reward, info["final_observation"], term),
         )
         agent = self.agent.on_iteration(seed.agent, iteration)
-        learn = (iteration * cfg.num_envs >= cfg.learning_starts) & (
-            iteration % cfg.agent.train_freq == 0
-        )
-        zeros = jax.tree.map(
-            lambda s: jnp.zeros(s.shape, s.dtype),
-            jax.eval_shape(self._update, agent, buffer, k_upd, iteration)[1],
-        )
-        agent, logs = jax.lax.cond(
-            learn,
-            lambda: self._update(agent, buffer, k_upd, iteration),
-            lambda: (agent, zeros),
-        )
         done = term | trunc
         out = {
-            "updated": learn,
-            "losses": logs,
             "done": done,
             "episode_return": info["episode_return"],
             "episode_success": info["episode_success"],
         }
-        return SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=key), out
+        seed = SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=key)
+        return seed, k_upd, out
 
-    # ---- a chunk ------------------------------------------------------------------------
-    def _chunk(self, state: TrainState):
-        TRACE_COUNTS["chunk"] += 1
-        step = jax.vmap(self._iteration, in_axes=(0, None))
-
-        iters = state.iteration + jnp.arange(self.config.iterations_per_chunk)
-        seeds, out = jax.lax.scan(step, state.seeds, iters)
-        updated = out["updated"]
-        end = iters[-1] + 1
-        logs = {
-            "losses": jax.tree.map(lambda x: _masked_mean(x, updated), out["losses"]),
-            "episodes": jnp.sum(out["done"], axis=(0, 2)),
-            "episode_return": _masked_mean(out["episode_return"], out["done"], (0, 2)),
-            "episode_success": _masked_mean(out["episode_success"], out["done"], (0, 2)),
-        }
-        logs = self._real(logs)
-        logs["updates"] = updates_before(self.config, end) - updates_before(
-            self.config, state.iteration
+    def _learn_gate(self, iteration):
+        cfg = self.config
+        return (iteration * cfg.num_envs >= cfg.learning_starts) & (
+            iteration % cfg.agent.train_freq == 0
         )
-        return TrainState(seeds=seeds, iteration=end), logs
+
+    def _reference_iteration(self, seed: SeedState, iteration):
+        """One iteration with ``lax.cond`` gates (the reference and CPU path)."""
+        seed, k_upd, out = self._env_step(seed, iteration, fused=False)
+        learn = self._learn_gate(iteration)
+        zeros = self._zero_logs(seed.agent, seed.buffer, k_upd, iteration)
+        agent, logs = jax.lax.cond(
+            learn,
+            lambda: self._update(seed.agent, seed.buffer, k_upd, iteration, None),
+            lambda: (seed.agent, zeros),
+        )
+        return seed.replace(agent=agent), {**out, "updated": learn, "losses": logs}
+
+    def _fused_period(self, seed: SeedState, first_iteration):
+        """``Schedule.period`` iterations with static gates and selects, no conditional.
+        Outputs are stacked on a leading period axis."""
+        sched = self.schedule
+        outs = []
+        for j in range(sched.period):
+            iteration = first_iteration + j
+            seed, k_upd, out = self._env_step(seed, iteration, fused=True)
+            zeros = self._zero_logs(seed.agent, seed.buffer, k_upd, iteration)
+            if sched.updates[j] is False:
+                learn, logs = jnp.zeros((), bool), zeros
+            else:
+                learn = self._learn_gate(iteration)
+                new, logs = self._update(seed.agent, seed.buffer, k_upd, iteration, sched.actor[j])
+                seed = seed.replace(agent=select(learn, new, seed.agent))
+                logs = select(learn, logs, zeros)
+            outs.append({**out, "updated": learn, "losses": logs})
+        return seed, jax.tree.map(lambda *x: jnp.stack(x), *outs)
+
+    @cached_property
+    def schedule(self) -> Schedule:
+        """The fused loop's body structure (see ``schedule``)."""
+        return schedule(self.config, self.agent.algo.has_actor)
+
+    # ---- a block of iterations, a chunk ------------------------------------------------
+    def _block(self, state: TrainState):
+        """``block_iterations`` env iterations of every run; returns the new state and
+        the block's log sums (per run): loss sums over updating iterations and their
+        count, finished episodes and their summed return and success."""
+        TRACE_COUNTS["chunk"] += 1
+        n = self.block_iterations
+        if self.loop == "fused":
+            period = self.schedule.period
+            body = jax.vmap(self._fused_period, in_axes=(0, None))
+            starts = state.iteration + period * jnp.arange(n // period)
+            seeds, out = jax.lax.scan(body, state.seeds, starts)
+            out = jax.tree.map(
+                lambda x: jnp.swapaxes(x, 1, 2).reshape(n, x.shape[1], *x.shape[3:]), out
+            )
+        else:
+            body = jax.vmap(self._reference_iteration, in_axes=(0, None))
+            seeds, out = jax.lax.scan(body, state.seeds, state.iteration + jnp.arange(n))
+        updated, done = out["updated"], out["done"]
+        sums = {
+            "losses": jax.tree.map(lambda x: _masked_sum(x, updated), out["losses"]),
+            "updated": jnp.sum(updated, axis=0, dtype=jnp.float32),
+            "episodes": jnp.sum(done, axis=(0, 2)).astype(jnp.float32),
+            "episode_return": _masked_sum(out["episode_return"], done, (0, 2)),
+            "episode_success": _masked_sum(
+                out["episode_success"].astype(jnp.float32), done, (0, 2)
+            ),
+        }
+        return TrainState(seeds=seeds, iteration=state.iteration + n), self.layout.real(sums)
+
+    @property
+    def blocks_per_chunk(self) -> int:
+        return self.config.iterations_per_chunk // self.block_iterations
+
+    def chunk_updates(self, chunk_start_iteration: int) -> int:
+        """Gradient updates in the chunk starting at that iteration (same for every run)."""
+        start, end = chunk_start_iteration, chunk_start_iteration + self.config.iterations_per_chunk
+        return int(updates_before(self.config, end) - updates_before(self.config, start))
+
+    def _chunk(self, state: TrainState):
+        start = state.iteration
+        state, sums = jax.lax.scan(lambda s, _: self._block(s), state, None, self.blocks_per_chunk)
+        logs = combine([jax.tree.map(lambda x: jnp.sum(x, 0), sums)])
+        end = start + self.config.iterations_per_chunk
+        logs["updates"] = updates_before(self.config, end) - updates_before(self.config, start)
+        return state, logs
 
     # ---- evaluation ---------------------------------------------------------------------
     def _evaluate(self, state: TrainState) -> dict:
@@ -297,23 +425,7 @@ class Trainer:
             key = jax.random.fold_in(seed.key, state.iteration)
             return run_episodes(self.env, policy, key, self.config.eval_trials)
 
-        return self._real(jax.vmap(one)(state.seeds))
-
-    # ---- selecting runs (resume on another layout, one point of a sweep) ----------------
-    def _take_runs(self, state: TrainState, runs: tuple[int, ...]) -> TrainState:
-        index = np.asarray(runs + runs[:1] * (self.padded_runs - len(runs)))
-        return TrainState(
-            seeds=jax.tree.map(lambda x: x[index], state.seeds), iteration=state.iteration
-        )
-
-    def take_runs(self, state: TrainState, runs) -> TrainState:
-        """This trainer's state from runs ``runs`` (its ``num_runs`` real runs, in order)
-        of a state of any layout; padding runs are copies of the first."""
-        runs = tuple(int(r) for r in runs)
-        if len(runs) != self.num_runs:
-            raise ValueError(f"take_runs needs {self.num_runs} runs, got {len(runs)}")
-        fn = jax.jit(self._take_runs, static_argnums=1, out_shardings=self.state_sharding)
-        return fn(state, runs)
+        return self.layout.real(jax.vmap(one)(state.seeds))
 
     # ---- the whole run as one pure function ----------------------------------------------
     def train(self, key=None) -> tuple[TrainState, dict, list[dict]]:
@@ -338,13 +450,22 @@ class Trainer:
     def _jit_init(self):
         return jax.jit(self._init, out_shardings=self.state_sharding)
 
-    @cached_property
-    def chunk(self):
-        """Jitted ``_chunk``: the state keeps its sharding, the logs are replicated
-        (donates the state on accelerators)."""
+    def _jit_stateful(self, fn):
+        """``fn(state) -> (state, small outputs)`` jitted: the state keeps its sharding,
+        the outputs are replicated (donates the state on accelerators)."""
         donate = (0,) if jax.default_backend() != "cpu" else ()
         shardings = (self.state_sharding, distributed.replicated(self.mesh))
-        return jax.jit(self._chunk, donate_argnums=donate, out_shardings=shardings)
+        return jax.jit(fn, donate_argnums=donate, out_shardings=shardings)
+
+    @cached_property
+    def block(self):
+        """Jitted ``_block`` (one compiled block of ``block_iterations`` iterations)."""
+        return self._jit_stateful(self._block)
+
+    @cached_property
+    def chunk(self):
+        """Jitted ``_chunk``: a whole chunk with its logs."""
+        return self._jit_stateful(self._chunk)
 
     @cached_property
     def evaluate(self):
@@ -352,21 +473,54 @@ class Trainer:
         return jax.jit(self._evaluate, out_shardings=distributed.replicated(self.mesh))
 
 
+def default_block(config: TrainConfig, period: int, backend: str) -> int:
+    """The longest block of whole periods that divides a chunk and stays within
+    ``BLOCK_TARGET`` iterations for the backend."""
+    periods = config.iterations_per_chunk // period
+    target = BLOCK_TARGET["cpu" if backend == "cpu" else "accelerator"]
+    fits = [d for d in range(1, periods + 1) if periods % d == 0 and d * period <= target]
+    return period * max(fits, default=1)
+
+
 def make_train(
-    config: TrainConfig, *, sweep: dict[str, list[float]] | None = None, mesh: Mesh | None = None
+    config: TrainConfig,
+    *,
+    sweep: dict[str, list[float]] | None = None,
+    mesh: Mesh | None = None,
+    loop: str = "auto",
+    block_iterations: int | None = None,
 ) -> Trainer:
-    """Validate ``config`` (and every point of ``sweep``, see ``jaxogn.training.sweep``) and build
-    the trainer (no compilation happens here).
+    """Validate ``config`` (and every point of ``sweep``, see ``jaxogn.training.sweep``)
+    and build the trainer (no compilation happens here).
 
     Args:
         sweep: hyperparameter name -> values, trained side by side in one program.
         mesh: devices of the run axis (``distributed.make_mesh``); default: the default
             device alone.
+        loop: 'fused', 'reference' or 'auto' (fused on accelerators, reference on the
+            CPU, where skipping gated work is what saves time).
+        block_iterations: env iterations per compiled block (a whole number of the
+            fused loop's periods dividing a chunk); default ``default_block``.
     """
+    if loop not in LOOPS:
+        raise ValueError(f"unknown loop {loop!r}; choose one of {', '.join(LOOPS)}")
     points = sweep_points(config, sweep)
     params = env_params(config)
     agent = make_agent(
         config.agent, config.repr, params.obs_dim, params.action_dim, config.num_envs
     )
     mesh = distributed.default_mesh() if mesh is None else mesh
-    return Trainer(config=config, env=params, agent=agent, points=points, mesh=mesh)
+    backend = mesh.devices.flat[0].platform
+    if loop == "auto":
+        loop = "reference" if backend == "cpu" else "fused"
+    period = schedule(config, agent.algo.has_actor).period if loop == "fused" else 1
+    block = default_block(config, period, backend) if block_iterations is None else block_iterations
+    if block <= 0 or config.iterations_per_chunk % block or block % period:
+        raise ValueError(
+            f"block_iterations ({block}) must divide a chunk ({config.iterations_per_chunk} "
+            f"iterations) and be a multiple of the loop's period ({period})"
+        )
+    layout = RunLayout(points=points, num_seeds=config.num_seeds, mesh=mesh)
+    return Trainer(
+        config=config, env=params, agent=agent, layout=layout, loop=loop, block_iterations=block
+    )
