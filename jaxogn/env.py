@@ -38,6 +38,7 @@ from jaxogn.validation import require_choice, require_positive
 BACKENDS = ("analytic", "mjx")
 OBSERVATIONS = tuple(OBS_DIMS)
 ACTION_TYPES = ("continuous", "discrete")
+ROLLOUTS = ("jax", "pallas")
 
 #: Termination causes reported in ``info["cause"]``.
 CAUSES = ("running", "success", "flipped", "outside", "risk", "stalled", "time_limit")
@@ -63,6 +64,9 @@ class EnvParams:
             runs ~2.5x faster (measured on a 2-core CPU, 1 024 envs).
         unroll_periods: also unroll the ``k_max`` control periods of an agent step
             (static; straight-line code for the whole step, no while loop).
+        rollout: 'jax' (default) or 'pallas': run ``hold_action`` as one Pallas kernel
+            per agent step (``jaxogn.pallas_rollout``; analytic backend, concrete
+            params, no gradients) (static).
     """
 
     vehicle: VehicleParams = VehicleParams()
@@ -77,6 +81,7 @@ class EnvParams:
     action_type: str = struct.field(pytree_node=False, default="continuous")
     unroll: bool | None = struct.field(pytree_node=False, default=None)
     unroll_periods: bool = struct.field(pytree_node=False, default=False)
+    rollout: str = struct.field(pytree_node=False, default="jax")
 
     def __post_init__(self):
         require_positive("EnvParams.dt", self.dt)
@@ -89,6 +94,9 @@ class EnvParams:
         require_choice("backend", self.backend, BACKENDS)
         require_choice("observation", self.observation, OBSERVATIONS)
         require_choice("action_type", self.action_type, ACTION_TYPES)
+        require_choice("rollout", self.rollout, ROLLOUTS)
+        if self.rollout == "pallas" and self.backend != "analytic":
+            raise ValueError(f"rollout 'pallas' needs backend 'analytic', got {self.backend!r}")
 
     @property
     def discrete(self) -> bool:
@@ -171,6 +179,10 @@ def control_period(params: EnvParams, sim: SimState, command) -> SimState:
 
 def hold_action(params: EnvParams, sim: SimState, command, k) -> SimState:
     """Hold ``command`` for ``k`` control periods (``k_max`` run, the rest masked)."""
+    if params.rollout == "pallas":
+        from jaxogn.pallas_rollout import hold_action_pallas
+
+        return hold_action_pallas(params, sim, command, k)
     unroll = params.k_max if params.unroll_periods else 1
     if params.k_min == params.k_max:
         return jax.lax.fori_loop(

@@ -162,8 +162,9 @@ def unpack(c: dict[str, jnp.ndarray]) -> SimState:
 class Constants:
     """Every parameter the rollout reads, as Python numbers (baked into the kernel).
 
-    Derived values are rounded as the vector form computes them in float32
-    (``lever = arm / sqrt(2)``, ``motor_alpha = 1 - exp(-dt / tau)``).
+    Values the vector form derives in the traced program (the motor lever
+    ``arm / sqrt(2)``, the motor-lag factor ``1 - exp(-dt / tau)``) are derived in the
+    component functions the same way, so that XLA folds them identically.
     """
 
     dt: float
@@ -172,10 +173,10 @@ class Constants:
     k_max: int
     mass: float
     inertia: tuple[float, float, float]
-    lever: float
+    arm: float
     thrust_max: float
     yaw_coeff: float
-    motor_alpha: float
+    motor_tau: float
     drag: tuple[float, float, float]
     gravity: float
     gains: dict[str, tuple[float, float, float, float, float]]
@@ -207,14 +208,6 @@ class Constants:
             return arr.tolist()
 
         v, p, t = params.vehicle, params.pid, params.task
-        dt, tau, arm = (
-            num("dt", params.dt),
-            num("vehicle.motor_tau", v.motor_tau),
-            num("vehicle.arm", v.arm),
-        )
-        with jax.ensure_compile_time_eval():
-            lever = float(jnp.float32(arm) / jnp.sqrt(jnp.float32(2.0)))
-            alpha = float(1.0 - jnp.exp(jnp.float32(-dt / tau)))
         gains = {}
         for loop, _ in PID_LOOPS:
             g = getattr(p, loop)
@@ -223,16 +216,16 @@ class Constants:
                 for f in ("kp", "ki", "kd", "i_limit", "out_limit")
             )
         return Constants(
-            dt=dt,
+            dt=num("dt", params.dt),
             substeps=params.substeps,
             k_min=params.k_min,
             k_max=params.k_max,
             mass=num("vehicle.mass", v.mass),
             inertia=tuple(num("vehicle.inertia", v.inertia)),
-            lever=lever,
+            arm=num("vehicle.arm", v.arm),
             thrust_max=num("vehicle.thrust_max", v.thrust_max),
             yaw_coeff=num("vehicle.yaw_coeff", v.yaw_coeff),
-            motor_alpha=alpha,
+            motor_tau=num("vehicle.motor_tau", v.motor_tau),
             drag=tuple(num("vehicle.drag", v.drag)),
             gravity=num("vehicle.gravity", v.gravity),
             gains=gains,
@@ -310,11 +303,12 @@ def analytic_step(k: Constants, pos, quat, vel, omega, thrust):
         (pos, quat, vel, omega) tuples after ``k.dt`` s.
     """
     f1, f2, f3, f4 = thrust
+    lever = k.arm / jnp.sqrt(2.0)
     zero = 0.0 * f1
     force_b = (zero, zero, f1 + f2 + f3 + f4)
     torque_b = (
-        k.lever * ((f3 - f2) + (f4 - f1)),
-        -k.lever * ((f1 - f2) + (f4 - f3)),
+        lever * ((f3 - f2) + (f4 - f1)),
+        -lever * ((f1 - f2) + (f4 - f3)),
         k.yaw_coeff * ((f1 - f2) + (f3 - f4)),
     )
     vel_b = rotate_inverse(quat, vel)
@@ -456,9 +450,9 @@ def pid_step(k: Constants, s: dict, command):
 def physics_step(k: Constants, s: dict, command) -> dict:
     """One 2 ms physics step (``env.physics_step``): PID tick, motor lag, rigid body."""
     pid, pwm = pid_step(k, s, command)
+    alpha = 1.0 - jnp.exp(-k.dt / k.motor_tau)
     motor = tuple(
-        s[f"motor_{i + 1}"]
-        + k.motor_alpha * (pwm[i] / PWM_MAX * k.thrust_max - s[f"motor_{i + 1}"])
+        s[f"motor_{i + 1}"] + alpha * (pwm[i] / PWM_MAX * k.thrust_max - s[f"motor_{i + 1}"])
         for i in range(4)
     )
     pos, quat, vel, omega = analytic_step(
