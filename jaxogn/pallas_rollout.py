@@ -15,17 +15,26 @@ reductions or dots). The same functions then run
 
 The component functions follow the vector-form code (``sim.dynamics``,
 ``sim.vehicle``, ``pid``, ``task.params.constrain_command``) operation by operation,
-so the two agree to float32 round-off. Every primitive they use is lowered by the
-Pallas Triton backend of the installed JAX (``jax/_src/pallas/triton/lowering.py``:
-sin, cos, sqrt, rsqrt, atan2, asin, exp, rem, min, max, select_n, integer_pow, div,
-comparisons), so ``arcsin`` (pitch) and the Python-style float modulo of
-``pid.wrap_deg`` (``(a + 180) % 360 - 180``, via ``rem`` and a select) are kept as in
-the vector form rather than rewritten; ``tests/test_pallas_rollout.py`` checks this by
-lowering the kernel for CUDA on the CPU.
+so the two agree to float32 round-off: XLA fuses the two programs differently (FMA
+contraction), which moves single physics steps by an ulp, and the stiff rate loop
+amplifies that over an agent step to ~1e-6 relative (see the tests for the tolerance).
+
+Triton lowering: every primitive used here has a rule in the Pallas Triton backend of
+JAX 0.10.2 (``jax/_src/pallas/triton/lowering.py``: sin, cos, sqrt, rsqrt, atan2, asin
+and exp as libdevice calls; rem, div, min, max, select_n, integer_pow, comparisons),
+so ``arcsin`` (pitch) and the Python-style float modulo of ``pid.wrap_deg``
+(``(a + 180) % 360 - 180``: ``rem`` plus a sign fix-up select) are used as in the
+vector form, not rewritten; the int32 tick's ``% outer_every`` lowers to ``remsi``.
+There is no slicing or concatenation of tensors in the kernel, loops are
+``lax.fori_loop`` (``scf.for`` with the 43 components as loop-carried registers), and
+blocks are 32 or 128 lanes (powers of two). ``tests/test_pallas_rollout.py`` lowers
+the kernel for CUDA on the CPU (to Triton IR, not to PTX).
 
 Env, vehicle, PID and task parameters are baked into the kernel as Python numbers, so
 they must be concrete (close over the ``EnvParams``; do not pass it through ``jit`` as
-an argument). The kernel has no autodiff rule: use the pure-JAX path for gradients.
+an argument). Under ``vmap`` (any depth) the batch axes are folded into the env axis
+of one kernel (``custom_vmap``). The kernel has no autodiff rule: use the pure-JAX
+path (``EnvParams.rollout = "jax"``) for gradients.
 """
 
 from __future__ import annotations
@@ -162,6 +171,16 @@ def unpack(c: dict[str, jnp.ndarray]) -> SimState:
 class Constants:
     """Every parameter the rollout reads, as Python numbers (baked into the kernel).
 
+    Attributes:
+        dt: physics step, s.  substeps, k_min, k_max: as in ``EnvParams``.
+        mass (kg), inertia (3 diagonal entries, kg m^2), arm (m), thrust_max (N at PWM
+            65535), yaw_coeff (m), motor_tau (s), drag (3, N/(m/s)), gravity (m/s^2):
+            ``VehicleParams``.
+        gains: PID loop name -> (kp, ki, kd, i_limit, out_limit) in the loop's units.
+        rp_limit (deg), thrust_base, thrust_min, thrust_scale (PWM), outer_every
+            (physics steps): ``PIDParams``.
+        area_low, area_high: flight-area corners, m.  constrain: the area constraint.
+
     Values the vector form derives in the traced program (the motor lever
     ``arm / sqrt(2)``, the motor-lag factor ``1 - exp(-dt / tau)``) are derived in the
     component functions the same way, so that XLA folds them identically.
@@ -203,7 +222,8 @@ class Constants:
                 raise ValueError(
                     f"EnvParams.{name} is traced, but the Pallas rollout bakes parameters into "
                     "the kernel as constants: close over concrete EnvParams (do not pass them "
-                    "through jit/vmap as arguments) or use the pure-JAX path (rollout='jax')"
+                    "to jit as an argument or vmap over them) or use the pure-JAX path "
+                    "(rollout='jax')"
                 )
             return arr.tolist()
 
