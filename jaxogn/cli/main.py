@@ -2,6 +2,7 @@
 
     jaxogn train [--algo td3 --repr amelpred-sto --obs ts --preset paper ...]
     jaxogn eval RUN_DIR_OR_CHECKPOINT
+    jaxogn export RUN_DIR_OR_CHECKPOINT --format onnx|npz --out FILE
     jaxogn grid --preset paper
     jaxogn report RUN_DIRS... --out DIR
     jaxogn cost
@@ -17,6 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from jaxogn.cli.export import add_export_parser
 from jaxogn.cli.flags import (
     EXIT_USAGE,
     UsageError,
@@ -119,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="write the per-episode arrays to this .npz")
     p.set_defaults(func=cmd_eval)
 
+    add_export_parser(sub)
     for name, help_text in DELEGATED.items():  # parsed by their own modules (see main)
         sub.add_parser(name, help=help_text)
     return parser
