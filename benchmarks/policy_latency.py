@@ -4,8 +4,10 @@ p99 over many calls, for the jitted encoder + actor and for a NumPy-only export.
 JAX path: the agent's deterministic ``act`` (online encoder, then actor; DQN: greedy
 Q) for one observation, AOT-compiled for the CPU device (``jax.devices("cpu")``, also on
 a GPU machine), called on a host NumPy observation, ended by ``jax.device_get`` of the
-action. NumPy path: the Dense / LayerNorm weights exported to NumPy arrays and the same
-forward pass written in NumPy (``numpy_policy``; no JAX on the call path). Parameters
+action. NumPy path: the library's export (``jaxogn.export.numpy_policy``, the forward
+pass of ``jaxogn.export_numpy_loader``; no JAX on the call path). ONNX Runtime path: the
+``jaxogn export --format onnx`` model of the same weights in an ``onnxruntime``
+``InferenceSession`` on the CPU (one intra-op thread), one (1, obs_dim) input. Parameters
 are random (``random_agent_state``): latency depends on the shapes only. The paper's
 control period is 160 ms (5 Hz).
 
@@ -32,10 +34,9 @@ from benchmarks.common import (
 )
 from benchmarks.train_throughput import DEFAULT_ITERATIONS, bench_config, parse_methods, trainer_for
 from jaxogn.agents import Agent, AgentState
+from jaxogn.export import numpy_policy, onnx_model, policy_graph
 
 CONTROL_PERIOD_MS = 160.0
-LAYER_NORM_EPS = 1e-5
-LEAKY_SLOPE = 0.01
 
 COLUMNS = (
     ("method", "method", "s"),
@@ -46,81 +47,6 @@ COLUMNS = (
     ("max_us", "max us", ",.0f"),
     ("calls", "calls", ","),
 )
-
-
-# --------------------------------------------------------------------- NumPy export
-
-
-def _dense(p: dict, x: np.ndarray) -> np.ndarray:
-    return x @ p["kernel"] + p["bias"]
-
-
-def _mlp(p: dict, x: np.ndarray, activation: Callable) -> np.ndarray:
-    """``jaxogn.nn.MLP``: Dense_0 .. Dense_{n-2} with ``activation``, then Dense_{n-1}."""
-    n = len(p)
-    for i in range(n - 1):
-        x = activation(_dense(p[f"Dense_{i}"], x))
-    return _dense(p[f"Dense_{n - 1}"], x)
-
-
-def _layer_norm(p: dict, x: np.ndarray) -> np.ndarray:
-    mean = x.mean(-1, keepdims=True)
-    var = np.square(x - mean).mean(-1, keepdims=True)
-    return (x - mean) / np.sqrt(var + LAYER_NORM_EPS) * p["scale"] + p["bias"]
-
-
-def _relu(x):
-    return np.maximum(x, 0.0)
-
-
-def _leaky_relu(x):
-    return np.maximum(x, LEAKY_SLOPE * x)
-
-
-def _elu(x):
-    return np.where(x > 0, x, np.expm1(np.minimum(x, 0.0)))
-
-
-def _trunk(p: dict, x: np.ndarray) -> np.ndarray:
-    return _leaky_relu(_dense(p["Dense_1"], _leaky_relu(_dense(p["Dense_0"], x))))
-
-
-def _encoder(kind: str, p: dict, latent: int) -> Callable[[np.ndarray], np.ndarray]:
-    """The deterministic acting encoder of ``jaxogn.amelpred`` for ``kind``, in NumPy."""
-    if kind == "none":
-        return lambda obs: obs
-    if kind in ("amelpred-det", "spr"):
-        return lambda obs: np.tanh(
-            _layer_norm(p["LayerNorm_0"], _dense(p["Dense_0"], _trunk(p["Trunk_0"], obs)))
-        )
-    if kind == "amelpred-sto":
-        head = p["GaussianHead_0"]
-        return lambda obs: np.tanh(
-            _layer_norm(
-                head["mu_norm"], _dense(head["Dense_0"], _trunk(p["Trunk_0"], obs))[..., :latent]
-            )
-        )
-    if kind == "ni":
-        return lambda obs: _mlp(p, obs, _elu)
-    raise ValueError(f"no NumPy export for representation {kind!r}")
-
-
-def numpy_policy(agent: Agent, state: AgentState) -> Callable[[np.ndarray], np.ndarray]:
-    """The deterministic policy as a NumPy function from ``state``'s weights: obs
-    (..., obs_dim) float32 -> actions (..., 4) float32 in [-1, 1] (DQN: (...,) indices)."""
-    params = jax.tree.map(lambda x: np.asarray(x, np.float32), jax.device_get(state.params))
-    encode = _encoder(
-        agent.repr_config.kind, params["repr"].get("encoder", {}), agent.repr.latent_dim
-    )
-    algo = agent.config.algo
-    if algo == "dqn":
-        q = params["critic"]["params"]["MLP_0"]
-        return lambda obs: np.argmax(_mlp(q, encode(obs), _relu), axis=-1)
-    actor = params["actor"]["params"]["MLP_0"]
-    if algo == "td3":
-        return lambda obs: np.tanh(_mlp(actor, encode(obs), _relu))
-    dim = agent.algo.action_dim
-    return lambda obs: np.tanh(_mlp(actor, encode(obs), _relu)[..., :dim])
 
 
 # --------------------------------------------------------------------- JAX path
@@ -156,6 +82,23 @@ def jax_policy(agent: Agent, state: AgentState, device) -> tuple[Callable, float
     return lambda obs: jax.device_get(executable(state, obs)), compile_s
 
 
+def onnx_policy(agent: Agent, state: AgentState, env) -> tuple[Callable, float] | None:
+    """(obs (obs_dim,) -> action, seconds to build the model and session), or None without
+    onnxruntime: the exported ONNX model in a CPU ``InferenceSession`` with one intra-op
+    thread (one observation gains nothing from more)."""
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        return None
+    start = time.perf_counter()
+    model = onnx_model(policy_graph(agent, state, env)).SerializeToString()
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+    setup_s = time.perf_counter() - start
+    return lambda obs: session.run(None, {"obs": obs[None]})[0][0], setup_s
+
+
 def latency(policy: Callable, observations: np.ndarray, warmup: int) -> dict:
     """Per-call wall times of ``policy(obs)`` over ``observations`` (N, obs_dim), after
     ``warmup`` untimed calls: median, p99 and max in microseconds."""
@@ -177,27 +120,34 @@ def latency(policy: Callable, observations: np.ndarray, warmup: int) -> dict:
 
 
 def measure(algo: str, rep: str, calls: int, quick: bool, iterations: int) -> list[dict]:
-    """The JAX and NumPy rows of one method (its training benchmark config, 1 seed)."""
+    """The JAX, NumPy and ONNX Runtime rows of one method (its training benchmark
+    config, 1 seed)."""
     config = bench_config(algo, rep, 1, iterations, quick)
-    agent = trainer_for(config).agent
+    trainer = trainer_for(config)
+    agent = trainer.agent
     cpu = jax.devices("cpu")[0]
     with jax.default_device(cpu):
         state = random_agent_state(agent)
     observations = np.random.default_rng(0).uniform(-1, 1, (calls, agent.repr.obs_dim))
     observations = observations.astype(np.float32)
     jitted, compile_s = jax_policy(agent, state, cpu)
-    exported = numpy_policy(agent, state)
     base = {"method": config.method, "algo": algo, "repr": rep, "hidden": list(config.agent.hidden)}
     warmup = min(100, calls)
-    return [
+    rows = [
+        {"path": "jax (cpu)", "compile_s": compile_s, **latency(jitted, observations, warmup)},
         {
-            **base,
-            "path": "jax (cpu)",
-            "compile_s": compile_s,
-            **latency(jitted, observations, warmup),
+            "path": "numpy",
+            "compile_s": 0.0,
+            **latency(numpy_policy(agent, state), observations, warmup),
         },
-        {**base, "path": "numpy", "compile_s": 0.0, **latency(exported, observations, warmup)},
     ]
+    onnx = onnx_policy(agent, state, trainer.env)
+    if onnx is not None:
+        session, setup_s = onnx
+        rows.append(
+            {"path": "onnxruntime", "compile_s": setup_s, **latency(session, observations, warmup)}
+        )
+    return [{**base, **row} for row in rows]
 
 
 def table(payload: dict) -> str:
@@ -212,7 +162,7 @@ def run(
     budget: Budget | None = None,
     iterations: int | None = None,
 ) -> dict:
-    """Both paths for every method within the budget; returns the JSON payload."""
+    """Every path for every method within the budget; returns the JSON payload."""
     budget = budget or Budget()
     iterations = iterations or DEFAULT_ITERATIONS[quick]
     info = machine_info()
@@ -228,6 +178,8 @@ def run(
         "jax path includes the host-to-device copy of the observation and jax.device_get",
         "random parameters (latency depends on the shapes only); CPU shared with other "
         "processes inflates p99",
+        "onnxruntime: compile s is building the model and the session; the row is absent "
+        "without onnxruntime (pip install 'jaxogn[export]')",
     ]
     payload = {
         "benchmark": "policy_latency",

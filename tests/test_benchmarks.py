@@ -15,6 +15,7 @@ from benchmarks import __main__ as suite
 from benchmarks import peers, policy_latency, train_throughput
 from benchmarks.common import Budget
 from benchmarks.env_throughput import predict_seconds
+from jaxogn.export import numpy_policy
 
 STAGE_FILES = ("env.json", "train.json", "eval.json", "latency.json", "peers.json")
 MACHINE_KEYS = {"device", "platform", "jax", "commit", "cpu", "date_utc"}
@@ -82,7 +83,9 @@ def test_quick_rows_count_what_they_claim(quick_run):
 
     latency = _load(out, "latency.json")["results"]
     assert {(r["method"], r["path"]) for r in latency} == {
-        (m, p) for m in ("TD3-AmelPredSto", "SAC", "DQN") for p in ("jax (cpu)", "numpy")
+        (m, p)
+        for m in ("TD3-AmelPredSto", "SAC", "DQN")
+        for p in ("jax (cpu)", "numpy", "onnxruntime")
     }
     assert all(r["median_us"] <= r["p99_us"] <= r["max_us"] for r in latency)
 
@@ -195,7 +198,7 @@ def test_numpy_export_computes_the_agents_actions(algo, rep):
     state = policy_latency.random_agent_state(agent, seed=3)
     obs = np.random.default_rng(1).uniform(-1, 1, (64, agent.repr.obs_dim)).astype(np.float32)
     expected = np.asarray(agent.act(state, obs, jax.random.PRNGKey(0), 1.0, False))
-    got = policy_latency.numpy_policy(agent, state)(obs)
+    got = numpy_policy(agent, state)(obs)
     if algo == "dqn":
         np.testing.assert_array_equal(got, expected)
     else:
