@@ -122,7 +122,17 @@ def update_only(trainer, iters):
     return timed(run, seeds.agent, jax.random.PRNGKey(3))
 
 
-def chunk(trainer, iters, unroll=None, unroll_periods=False):
+#: Train-loop variants of the chunk part: (loop, EnvParams changes).
+CHUNK_VARIANTS = {
+    "ref": ("reference", {}),
+    "fused": ("fused", {}),
+    "fused-pallas": ("fused", {"rollout": "pallas"}),
+}
+
+
+def chunk(trainer, iters, loop: str, env_changes: dict):
+    """One steady-state chunk (learning from the first iteration) of ``iters``
+    iterations, as one compiled block."""
     cfg = dataclasses.replace(
         trainer.config,
         chunk_steps=iters,
@@ -130,12 +140,10 @@ def chunk(trainer, iters, unroll=None, unroll_periods=False):
         learning_starts=0,
         eval_chunks=(2,),
     )
-    t = make_train(cfg)
-    t = dataclasses.replace(
-        t, env=trainer.env.replace(unroll=unroll, unroll_periods=unroll_periods)
-    )
+    t = make_train(cfg, loop=loop, block_iterations=iters)
+    t = dataclasses.replace(t, env=t.env.replace(**env_changes))
     state = t.init()
-    return timed(t._chunk, state)
+    return timed(t._block, state)
 
 
 def _row(part, variant, compile_s, us, kernels):
@@ -155,7 +163,11 @@ def main(argv=None) -> int:
     p.add_argument("--methods", default="td3:none,td3:amelpred-sto")
     p.add_argument("--variants", default="loop,substeps,all")
     p.add_argument("--parts", default="env,update,chunk")
-    p.add_argument("--chunk-variants", default="auto", help="env variants of the chunk")
+    p.add_argument(
+        "--chunk-variants",
+        default="ref,fused",
+        help=f"train-loop variants of the chunk: {', '.join(CHUNK_VARIANTS)}",
+    )
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     rows, results = [], []
@@ -180,7 +192,7 @@ def main(argv=None) -> int:
         trainer = make_train(make_config(algo, rep, "paper", num_seeds=args.seeds))
         jobs = [("update", "", lambda t=trainer: update_only(t, args.iters))]
         jobs += [
-            ("chunk", v, lambda t=trainer, v=v: chunk(t, args.iters, *variants[v]))
+            ("chunk", v, lambda t=trainer, v=v: chunk(t, args.iters, *CHUNK_VARIANTS[v]))
             for v in args.chunk_variants.split(",")
         ]
         for part, variant, measure in jobs:

@@ -1,4 +1,4 @@
-"""The Pallas rollout (``jaxogn.pallas_rollout``) against the vector-form reference
+"""The Pallas rollout (``jaxogn.sim.pallas_rollout``) against the vector-form reference
 ``env.hold_action``: the component form in plain JAX, the kernel (interpret mode on
 the CPU) for each k in {5, 6, 7} and for k_min == k_max, under two levels of vmap, a
 whole ``env.step`` with ``rollout="pallas"``, and the kernel's Triton lowering (done
@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from jaxogn import env
-from jaxogn import pallas_rollout as pr
 from jaxogn.env import EnvParams
+from jaxogn.sim import pallas_rollout as pr
 from jaxogn.task.params import action_to_command
 
 RTOL = ATOL = 1e-5
