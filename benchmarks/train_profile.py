@@ -127,6 +127,8 @@ CHUNK_VARIANTS = {
     "ref": ("reference", {}),
     "fused": ("fused", {}),
     "fused-pallas": ("fused", {"rollout": "pallas"}),
+    "ref-jax": ("reference", {"rollout": "jax"}),
+    "fused-jax": ("fused", {"rollout": "jax"}),
 }
 
 
@@ -213,6 +215,7 @@ def main(argv=None) -> int:
                 }
             )
             rows.append(_row(part, f"{method} {variant}".strip(), c, per, kernels))
+            print(f"{part} {method} {variant}: compile {c:.1f} s, {per:.1f} us/iter", flush=True)
     columns = [
         ("part", "part", "s"),
         ("variant", "variant", "s"),

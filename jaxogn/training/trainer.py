@@ -92,8 +92,14 @@ def env_params(config: TrainConfig) -> EnvParams:
         observation=config.observation,
         backend=config.backend,
         action_type="discrete" if config.method_id.discrete else "continuous",
-        unroll_periods=jax.default_backend() != "cpu",
+        rollout="pallas" if _pallas_rollout(config) else "jax",
     )
+
+
+def _pallas_rollout(config: TrainConfig) -> bool:
+    """The agent step's physics as one Pallas kernel: on accelerators with the analytic
+    backend (measured 13x faster per agent step on an H200; see BENCHMARKS.md)."""
+    return jax.default_backend() != "cpu" and config.backend == "analytic"
 
 
 def first_update(config: TrainConfig) -> int:
