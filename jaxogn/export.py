@@ -30,9 +30,9 @@ import jax
 import numpy as np
 
 from jaxogn.agents import Agent, AgentState
-from jaxogn.amelpred import LAYER_NORM_EPS
 from jaxogn.env import EnvParams
 from jaxogn.export_numpy_loader import forward
+from jaxogn.representations.modules import LAYER_NORM_EPS
 from jaxogn.task.params import DISCRETE_ACTIONS
 from jaxogn.task.sensors import SENSOR_BORESIGHTS, SENSOR_NAMES
 
