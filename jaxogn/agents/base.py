@@ -60,12 +60,14 @@ class Algorithm(Protocol):
         config: its settings.
         discrete: whether it acts in a discrete action space.
         has_actor: whether it has an actor (TD3, SAC) updated by ``actor_update``.
+        actor_period: updates per actor step (TD3's policy delay, SAC 1; None: no actor).
         soft_targets: parameter groups whose targets move by Polyak after an actor step.
     """
 
     config: AgentConfig
     discrete: bool
     has_actor: bool
+    actor_period: int | None
     soft_targets: tuple[str, ...]
 
     def init(self, key, z_dim: int) -> tuple[dict, dict]: ...

@@ -63,6 +63,8 @@ class DQN:
         q = self.net.apply(critic, z)
         return losses.dqn_loss(q, action, target), {"q": jnp.mean(jnp.max(q, axis=-1))}
 
+    actor_period: ClassVar[None] = None
+
     def hard_target_due(self, iteration):
         """The hard target copy (Q-network and target encoder) every ``target_every``
         env iterations."""

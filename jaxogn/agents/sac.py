@@ -74,6 +74,11 @@ class SAC:
         q = self.critic.apply(critic, z, action)
         return losses.twin_mse(q, target, 0.5), {"q": jnp.mean(q[0])}
 
+    @property
+    def actor_period(self) -> int:
+        """Updates per actor step."""
+        return 1
+
     def actor_due(self, update_index):
         return jnp.ones((), bool)
 

@@ -60,6 +60,11 @@ class TD3:
         q = self.critic.apply(critic, z, action)
         return losses.twin_mse(q, target, 1.0), {"q": jnp.mean(q[0])}
 
+    @property
+    def actor_period(self) -> int:
+        """Updates per actor step."""
+        return self.config.policy_delay
+
     def actor_due(self, update_index):
         return (update_index + 1) % self.config.policy_delay == 0
 

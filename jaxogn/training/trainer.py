@@ -134,19 +134,24 @@ class Schedule:
     actor: tuple[tuple[bool | None, ...], ...]
 
 
-def schedule(config: TrainConfig, has_actor: bool) -> Schedule:
+def schedule(config: TrainConfig, actor_period: int | None) -> Schedule:
     """The longest aligned body (see ``Schedule``): ``train_freq * m`` iterations with
     ``m`` making its updates a whole number of policy-delay periods, when chunks and the
-    first update fall on body boundaries; shorter bodies with traced gates otherwise."""
+    first update fall on body boundaries; shorter bodies with traced gates otherwise.
+    ``actor_period``: updates per actor step (TD3: its policy delay; SAC: 1; None
+    without an actor)."""
     a = config.agent
-    freq, steps, delay = a.train_freq, a.gradient_steps, a.policy_delay
+    freq, steps, delay = a.train_freq, a.gradient_steps, actor_period or 1
     per_chunk, first = config.iterations_per_chunk, first_update(config)
-    m = delay // math.gcd(steps, delay) if has_actor else 1
+    m = delay // math.gcd(steps, delay)
     period = freq * m
     if per_chunk % period == 0 and first % period == 0:
         updates = tuple(j % freq == 0 for j in range(period))
         actor = tuple(
-            tuple(((j // freq) * steps + g + 1) % delay == 0 for g in range(steps))
+            tuple(
+                actor_period is not None and ((j // freq) * steps + g + 1) % delay == 0
+                for g in range(steps)
+            )
             for j in range(period)
         )
         return Schedule(period, updates, actor)
@@ -371,7 +376,7 @@ class Trainer:
     @cached_property
     def schedule(self) -> Schedule:
         """The fused loop's body structure (see ``schedule``)."""
-        return schedule(self.config, self.agent.algo.has_actor)
+        return schedule(self.config, self.agent.algo.actor_period)
 
     # ---- a block of iterations, a chunk ------------------------------------------------
     def _block(self, state: TrainState):
@@ -519,7 +524,7 @@ def make_train(
     backend = mesh.devices.flat[0].platform
     if loop == "auto":
         loop = "reference" if backend == "cpu" else "fused"
-    period = schedule(config, agent.algo.has_actor).period if loop == "fused" else 1
+    period = schedule(config, agent.algo.actor_period).period if loop == "fused" else 1
     block = default_block(config, period, backend) if block_iterations is None else block_iterations
     if block <= 0 or config.iterations_per_chunk % block or block % period:
         raise ValueError(

@@ -1,0 +1,96 @@
+"""The fused train loop (no conditional inside an iteration) against the reference
+loop (``lax.cond`` gates): the same metrics and parameters from the same seed, for
+every algorithm x representation pair; and the static schedule of its scan body."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from jaxogn.config import make_config
+from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, REPRS
+from jaxogn.training.trainer import Schedule, make_train, schedule
+
+PAIRS = [(a, r) for a in ALGOS for r in REPRS if not (a == "dqn" and r in CONTINUOUS_ONLY_REPRS)]
+
+
+def _config(algo, rep, **run):
+    small = dict(total_steps=240, chunk_steps=240, learning_starts=96, eval_chunks=(1,))
+    return make_config(algo, rep, "smoke", **{**small, **run})
+
+
+def test_schedule_of_the_paper_presets():
+    td3 = make_config("td3", "amelpred-sto", "paper")
+    assert schedule(td3, 2) == Schedule(2, (True, True), ((False,), (True,)))
+    dqn = make_config("dqn", "none", "paper")
+    assert schedule(dqn, None) == Schedule(
+        4, (True, False, False, False), ((False,), (False,), (False,), (False,))
+    )
+    # fast preset: 2 gradient steps per iteration, so every iteration's second step
+    # carries TD3's delayed actor step
+    fast = make_config("td3", "none", "fast")
+    assert schedule(fast, 2) == Schedule(1, (True,), ((False, True),))
+    # SAC updates its actor every step
+    sac = make_config("sac", "none", "paper")
+    assert schedule(sac, 1) == Schedule(1, (True,), ((True,),))
+
+
+def test_schedule_falls_back_to_traced_gates_when_unaligned():
+    odd_start = make_config("td3", "none", "paper", learning_starts=2049)
+    assert schedule(odd_start, 2) == Schedule(1, (True,), ((None,),))
+    odd_chunk = make_config(
+        "dqn", "none", "smoke", chunk_steps=250, total_steps=500, eval_chunks=(2,)
+    )
+    assert schedule(odd_chunk, None) == Schedule(1, (None,), ((None,),))
+
+
+def _run(config, loop):
+    trainer = make_train(config, loop=loop)
+    state = trainer.init()
+    state, logs = trainer.chunk(state)
+    results = trainer.evaluate(state)
+    episodes = {k: results[k] for k in ("return", "final_distance", "success")}
+    return jax.device_get((logs, state.seeds.agent)), jax.device_get(episodes)
+
+
+def _assert_close(reference, fused, tol):
+    for (path, a), b in zip(
+        jax.tree_util.tree_flatten_with_path(reference)[0], jax.tree.leaves(fused), strict=True
+    ):
+        np.testing.assert_allclose(
+            np.asarray(b, float),
+            np.asarray(a, float),
+            rtol=tol,
+            atol=tol,
+            err_msg=jax.tree_util.keystr(path),
+        )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo,rep", PAIRS, ids=[f"{a}-{r}" for a, r in PAIRS])
+def test_fused_loop_equals_the_reference_loop(algo, rep):
+    config = _config(algo, rep)
+    (ref_train, ref_eval), (fused_train, fused_eval) = (
+        _run(config, "reference"),
+        _run(config, "fused"),
+    )
+    # Same arithmetic except where XLA vectorises a reduction differently in the two
+    # programs: logs and parameters after ~150 updates agree to float32 round-off;
+    # 60 s closed-loop evaluation flights amplify that round-off to ~1e-3.
+    _assert_close(ref_train, fused_train, 1e-4)
+    _assert_close(ref_eval, fused_eval, 1e-2)
+
+
+def test_fused_loop_with_an_unaligned_schedule_matches():
+    config = _config("td3", "none", learning_starts=97)
+    assert make_train(config, loop="fused").schedule.period == 1
+    (ref_train, _), (fused_train, _) = _run(config, "reference"), _run(config, "fused")
+    _assert_close(ref_train, fused_train, 1e-4)
+
+
+def test_block_iterations_must_divide_the_chunk():
+    with pytest.raises(ValueError, match="divide a chunk"):
+        make_train(_config("td3", "none"), loop="fused", block_iterations=7)
+    with pytest.raises(ValueError, match="unknown loop"):
+        make_train(_config("td3", "none"), loop="fast")
