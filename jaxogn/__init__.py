@@ -5,4 +5,4 @@ Submodules (all pure functions over pytrees): ``vehicle``, ``dynamics``, ``pid``
 ``agents``, ``amelpred``, ``train``, ``evaluate``, ``metrics``, ``stats``, ``report``.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

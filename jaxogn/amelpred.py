@@ -73,6 +73,10 @@ class AmelPredSto(LatentRepresentation):
             "projection": (GaussianHead(c.latent_dim, c.min_std), c.latent_dim),
         }
 
+    @property
+    def samples_targets(self) -> bool:
+        return self.config.target_sample
+
     def _distribution(self, params, obs):
         return self._apply("encoder", params, obs)
 
@@ -89,4 +93,5 @@ class AmelPredSto(LatentRepresentation):
         mu_hat, sigma_hat = self._apply("projection", online, h)
         mu_next, sigma_next = jax.lax.stop_gradient(self._distribution(target, next_obs))
         loss = jnp.mean(diagonal_gaussian_kl(mu_next, sigma_next, mu_hat, sigma_hat))
-        return jnp.tanh(u), loss, {"repr_sigma": jnp.mean(sigma)}
+        metrics = {"repr_sigma": jnp.mean(sigma), "repr_sigma_min": jnp.min(sigma), "repr_kl": loss}
+        return jnp.tanh(u), loss, metrics

@@ -57,6 +57,9 @@ class ReprConfig:
         coef: weight of the representation loss in the joint loss.
         temperature: InfoNCE temperature (AmelPredDet).
         min_std: added to ``softplus`` for the stochastic heads.
+        target_sample: AmelPredSto's TD targets and actor inputs from the target
+            encoder use tanh(a reparameterised sample), sb3-srl's ``target_forward_z``
+            default (the paper's preset); False uses tanh(mu).
     """
 
     kind: str = "none"
@@ -68,6 +71,7 @@ class ReprConfig:
     coef: float = 1.0
     temperature: float = 0.1
     min_std: float = 1e-5
+    target_sample: bool = True
 
     @staticmethod
     def defaults(kind: str) -> ReprConfig:

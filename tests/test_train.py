@@ -55,8 +55,14 @@ def test_metrics_hand_computed():
     # 1.5/3 + 2/2 (flown < shortest) + 0 (failed) + 3/3
     np.testing.assert_allclose(spl(success, shortest, flown), (0.5 + 1.0 + 0.0 + 1.0) / 4)
     np.testing.assert_allclose(success_rate(success), 0.75)
+    # Ring [D_risk, D_g] = [0.22, 0.345]: a crash 0.05 m into the risk disk (d = 0.17)
+    # is 0.05 m from success, an ending in the ring 0, outside the ring d - D_g.
+    ends = jnp.array([0.17, 0.3, 0.5, 1.345])
     np.testing.assert_allclose(
-        distance_to_success(jnp.array([0.2, 0.5, 1.345]), 0.345), (0.0 + 0.155 + 1.0) / 3, rtol=1e-6
+        distance_to_success(ends, 0.345, 0.22), (0.05 + 0.0 + 0.155 + 1.0) / 4, rtol=1e-6
+    )
+    np.testing.assert_allclose(
+        distance_to_success(jnp.array([0.22, 0.345]), 0.345, 0.22), 0.0, atol=1e-7
     )
 
 

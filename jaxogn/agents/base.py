@@ -159,10 +159,12 @@ class Agent:
         k_target, k_repr, k_actor = jax.random.split(key, 3)
         params, target, opt_state, hp = state.params, state.target, state.opt_state, state.hparams
         txs = self._optimisers(hp)
-        z_next = self.repr.target_features(params["repr"], target["repr"], batch["next_obs"])
+        z_next = self.repr.target_features(
+            params["repr"], target["repr"], batch["next_obs"], jax.random.fold_in(k_target, 1)
+        )
         y = self.algo.td_target(params, target, z_next, batch, k_target, hp["gamma"])
 
-        def joint_loss(critic, online):
+        def losses(critic, online):
             z, r_loss, r_metrics = self.repr.forward(
                 online, target["repr"], batch["obs"], batch["action"], batch["next_obs"], k_repr
             )
@@ -171,11 +173,11 @@ class Agent:
                 k if k.startswith("repr") else f"repr_{k}": v for k, v in r_metrics.items()
             }
             metrics = {**q_metrics, **r_metrics, "repr_loss": r_loss, "critic_loss": q_loss}
-            return q_loss + hp["repr_coef"] * r_loss, metrics
+            return (q_loss, r_loss), metrics
 
-        (_, metrics), (g_critic, g_repr) = jax.value_and_grad(
-            joint_loss, argnums=(0, 1), has_aux=True
-        )(params["critic"], params["repr"])
+        g_critic, g_repr, metrics = self._joint_grads(
+            losses, params["critic"], params["repr"], hp["repr_coef"]
+        )
         critic, opt_critic = apply(txs["critic"], g_critic, opt_state["critic"], params["critic"])
         online, opt_repr = apply(txs["repr"], g_repr, opt_state["repr"], params["repr"])
         params = {**params, "critic": critic, "repr": online}
@@ -191,6 +193,35 @@ class Agent:
             metrics = {**metrics, **actor_metrics}
         return state, metrics
 
+    def _joint_grads(self, losses, critic, online, coef):
+        """Gradients of ``critic_loss + coef * repr_loss`` (the paper's joint step).
+
+        With an encoder, one linearisation pulled back twice gives each loss's gradient
+        apart (summed after), so the encoder's gradient norms from the critic loss and
+        from the representation loss are logged (``grad_norm_encoder_critic``,
+        ``grad_norm_encoder_repr``); without one, a single backward pass of the sum.
+        """
+        if "encoder" not in online:
+
+            def joint(c, o):
+                (q_loss, r_loss), metrics = losses(c, o)
+                return q_loss + coef * r_loss, metrics
+
+            (_, metrics), grads = jax.value_and_grad(joint, argnums=(0, 1), has_aux=True)(
+                critic, online
+            )
+            return *grads, metrics
+        _, pullback, metrics = jax.vjp(losses, critic, online, has_aux=True)
+        one, zero = jnp.ones(()), jnp.zeros(())
+        (g_c_q, g_o_q), (g_c_r, g_o_r) = pullback((one, zero)), pullback((zero, one))
+        metrics = {
+            **metrics,
+            "grad_norm_encoder_critic": optax.global_norm(g_o_q["encoder"]),
+            "grad_norm_encoder_repr": optax.global_norm(g_o_r["encoder"]),
+        }
+        combined = lambda q, r: jax.tree.map(lambda a, b: a + coef * b, q, r)
+        return combined(g_c_q, g_c_r), combined(g_o_q, g_o_r), metrics
+
     @property
     def repr_target_follows_online(self) -> bool:
         """Whether the target encoder moves by Polyak after every gradient step; with
@@ -200,7 +231,9 @@ class Agent:
 
     def _actor_step(self, state: AgentState, batch, key, update_index, due):
         """Actor (+ SAC's temperature) step and the soft target updates, on schedule."""
-        z = self.repr.actor_features(state.params["repr"], state.target["repr"], batch["obs"])
+        z = self.repr.actor_features(
+            state.params["repr"], state.target["repr"], batch["obs"], jax.random.fold_in(key, 1)
+        )
         txs = self._optimisers(state.hparams)
 
         def step(state: AgentState):

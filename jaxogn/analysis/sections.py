@@ -206,7 +206,11 @@ def navigation_section(ctx: Context) -> None:
         ctx.md.text(
             "Mean (line) and standard deviation (band, ddof 0) across seeds of the "
             "success rate (SR), success weighted by path length (SPL) and distance to "
-            "success (DTS)."
+            "success (DTS): the distance from the final position to the goal ring, "
+            "max(0, d - D_g) + max(0, D_risk - d) with d the final distance to the target "
+            "(D_risk = 0.22 m, D_g = 0.345 m), so an episode that ends by crashing into "
+            "the risk disk scores its depth into the disk, not 0. Runs recorded before "
+            "this definition (jaxogn < 0.2) logged max(0, d - D_g)."
         )
         dts_max = max(float(np.max(c["dts"].high)) for c in nav.values())
         for name, members in ctx.groups.items():

@@ -127,7 +127,8 @@ class Representation:
         Returns z (B, latent) for the critic, differentiable w.r.t. ``online``; the
         representation loss (scalar, not multiplied by ``config.coef``; no gradient into
         ``target``); scalar metrics ``repr_loss``, ``repr_z_std`` (mean over latent dims
-        of z's batch std, a collapse check) and kind-specific ones.
+        of z's batch std, a collapse check), for learned kinds ``repr_z_abs`` (mean |z|)
+        and ``repr_z_saturated`` (fraction of |z| > 0.99), and kind-specific ones.
         """
         obs = self._check_obs(obs, "obs")
         next_obs = self._check_obs(next_obs, "next_obs")
@@ -139,15 +140,29 @@ class Representation:
         a = self._action_input(action, obs.shape[0], obs.dtype)
         z, loss, extra = self._forward(online, target, obs, a, next_obs, key)
         metrics = {"repr_loss": loss, "repr_z_std": jnp.mean(jnp.std(z, axis=0)), **extra}
+        if self._target_names:
+            metrics["repr_z_abs"] = jnp.mean(jnp.abs(z))
+            metrics["repr_z_saturated"] = jnp.mean((jnp.abs(z) > 0.99).astype(jnp.float32))
         return z, loss, metrics
 
-    def target_features(self, online: dict, target: dict, obs: jnp.ndarray) -> jnp.ndarray:
-        """TD-target features: the target encoder's deterministic z, no gradient."""
-        return jax.lax.stop_gradient(self._embed(target, self._check_obs(obs, "obs"), None))
+    @property
+    def samples_targets(self) -> bool:
+        """Whether the target encoder's features are a sample (AmelPredSto's default)."""
+        return False
 
-    def actor_features(self, online: dict, target: dict, obs: jnp.ndarray) -> jnp.ndarray:
-        """The actor's input, no gradient: the target encoder's deterministic z."""
-        return self.target_features(online, target, obs)
+    def target_features(
+        self, online: dict, target: dict, obs: jnp.ndarray, key: jax.Array | None = None
+    ) -> jnp.ndarray:
+        """TD-target features: the target encoder's z, no gradient; a sample drawn with
+        ``key`` where ``samples_targets``, else deterministic."""
+        key = key if self.samples_targets else None
+        return jax.lax.stop_gradient(self._embed(target, self._check_obs(obs, "obs"), key))
+
+    def actor_features(
+        self, online: dict, target: dict, obs: jnp.ndarray, key: jax.Array | None = None
+    ) -> jnp.ndarray:
+        """The actor's input, no gradient: the target encoder's z (as the TD targets)."""
+        return self.target_features(online, target, obs, key)
 
     def update_target(self, online: dict, target: dict, tau) -> dict:
         """Polyak, SB3 convention: target <- (1 - tau) target + tau online; ``tau`` is

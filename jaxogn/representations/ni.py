@@ -37,6 +37,6 @@ class Ni(LatentRepresentation):
         z_next = jax.lax.stop_gradient(self._embed(online, next_obs, None))
         return z, squared_l2(z_next_hat, z_next), {}
 
-    def actor_features(self, online, target, obs):
+    def actor_features(self, online, target, obs, key=None):
         """The actor's input: the online encoder's z, no gradient."""
         return jax.lax.stop_gradient(self._embed(online, self._check_obs(obs, "obs"), None))

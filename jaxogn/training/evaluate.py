@@ -116,7 +116,9 @@ def summarise(result: dict, params: EnvParams) -> dict[str, np.ndarray]:
     per_target = {
         "sr": metrics.success_rate(result["success"], axis=-1),
         "spl": metrics.spl(result["success"], shortest, result["path_length"], axis=-1),
-        "dts": metrics.distance_to_success(result["final_distance"], task.d_goal, axis=-1),
+        "dts": metrics.distance_to_success(
+            result["final_distance"], task.d_goal, task.d_risk, axis=-1
+        ),
         "return": jnp.mean(result["return"], axis=-1),
     }
     out = {name: np.asarray(jnp.mean(v, axis=-1)) for name, v in per_target.items()}

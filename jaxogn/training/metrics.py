@@ -4,7 +4,10 @@
 - SPL (Anderson et al. 2018): mean of ``S_i l_i / max(p_i, l_i)``, with ``l_i`` the
   straight-line distance from the start to the goal sphere (``|start - target| - D_g``)
   and ``p_i`` the 3D path length flown.
-- DTS (distance to success): mean of ``max(0, |final position - target| - D_g)``.
+- DTS (distance to success): mean distance from the final position to the goal ring,
+  ``max(0, d - D_g) + max(0, D_risk - d)`` with ``d = |final position - target|``: an
+  episode that ends inside the risk disk (a crash into the target) is as far from
+  success as its depth into the disk, not 0.
 """
 
 from __future__ import annotations
@@ -39,6 +42,9 @@ def spl(success, shortest, flown, axis=None):
     return jnp.mean(ratio, axis=axis)
 
 
-def distance_to_success(final_distance, d_goal, axis=None):
-    """Mean of ``max(0, final distance - D_g)``, m."""
-    return jnp.mean(jnp.maximum(final_distance - d_goal, 0.0), axis=axis)
+def distance_to_success(final_distance, d_goal, d_risk, axis=None):
+    """Mean distance to the goal ring ``[D_risk, D_g]``, m: ``max(0, d - D_g) +
+    max(0, D_risk - d)`` per episode (``final_distance`` d, m)."""
+    outside = jnp.maximum(final_distance - d_goal, 0.0)
+    inside = jnp.maximum(d_risk - final_distance, 0.0)
+    return jnp.mean(outside + inside, axis=axis)
