@@ -312,3 +312,25 @@ def test_duplicate_methods_and_broken_files_are_rejected(tmp_path):
     (a / "eval" / f"step_{STEPS[0]:07d}.npz").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="readable"):
         report_runs.load_run(a)
+
+
+def test_training_diagnostics_are_plotted_with_their_seed_means(tmp_path):
+    run = write_run(tmp_path / "sto", "td3", "amelpred-sto", "ts", 3)
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    sigma = {1000: [0.5, 0.3], 2000: [0.02, 0.04]}
+    for line in lines:
+        if line["kind"] == "chunk":
+            line["losses"].update(repr_sigma=sigma[line["step"]], repr_kl=[18.0, 20.0])
+    (run / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    out = tmp_path / "report"
+    md = report.build_report([run], out, seed=0, reps=20, normaliser="TD3-AmelPredSto")
+    text = md.read_text()
+    assert "## Training diagnostics" in text
+    for name in ("repr_sigma", "repr_kl"):
+        assert (out / "figures" / f"diagnostic_{name}.png").read_bytes()[:8] == PNG_SIGNATURE
+    with open(out / "tables" / "diagnostics.csv") as f:
+        rows = {(r["name"], int(r["step"])): float(r["mean"]) for r in csv.DictReader(f)}
+    assert rows[("repr_sigma", 1000)] == pytest.approx(0.4)
+    assert rows[("repr_sigma", 2000)] == pytest.approx(0.03)
+    assert rows[("repr_kl", 2000)] == pytest.approx(19.0)
+    assert ("grad_norm_encoder_repr", 1000) not in rows  # not logged, not plotted

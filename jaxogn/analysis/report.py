@@ -88,6 +88,7 @@ def build_report(
     sections.trajectory_section(
         ctx, trajectory_method or best, trajectory_method is None, targets, trajectory_seed
     )
+    sections.diagnostics_section(ctx)
     sections.complexity_section(ctx)
     ctx.md.text(
         f"Bootstrap: {reps} stratified replications, seed {seed}, 95 % percentile "

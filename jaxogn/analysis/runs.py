@@ -37,6 +37,8 @@ class Run:
         nav: step -> {'sr', 'spl', 'dts', 'return'} per-seed arrays (S,), from
             the evaluation lines of metrics.jsonl.
         cost: the complexity row of cost.json, or None.
+        training: loss or diagnostic name -> per-chunk, per-seed values (K, S), and
+            'step' -> env steps per seed (K,), from the chunk lines of metrics.jsonl.
     """
 
     path: Path
@@ -47,6 +49,7 @@ class Run:
     mean_returns: np.ndarray
     nav: dict[int, dict[str, np.ndarray]]
     cost: dict | None
+    training: dict[str, np.ndarray]
 
     def episodes(self, checkpoint: int = -1) -> dict[str, np.ndarray]:
         """All arrays of the evaluation file of ``checkpoint`` (an index into ``steps``)."""
@@ -99,6 +102,7 @@ def load_run(path: Path) -> Run:
         mean_returns=np.stack(returns, axis=-1)[..., order],
         nav=_navigation_lines(path / "metrics.jsonl", shape[0]),
         cost=cost,
+        training=_training_lines(path / "metrics.jsonl", shape[0]),
     )
 
 
@@ -162,6 +166,28 @@ def _navigation_lines(path: Path, seeds: int) -> dict[int, dict[str, np.ndarray]
             raise ReportError(f"{path}:{number}: eval metrics must list {seeds} seeds")
         out[step] = values
     return dict(sorted(out.items()))
+
+
+def _training_lines(path: Path, seeds: int) -> dict[str, np.ndarray]:
+    """The losses and diagnostics of the chunk lines: name -> (chunks, seeds); names
+    missing from some chunk (or not per seed) are left out."""
+    records = []
+    for line in path.read_text().splitlines():
+        try:
+            record = json.loads(line) if line.strip() else None
+        except ValueError:
+            continue
+        if record and record.get("kind") == "chunk" and isinstance(record.get("losses"), dict):
+            records.append(record)
+    if not records:
+        return {}
+    names = set.intersection(*(set(r["losses"]) for r in records))
+    out = {"step": np.asarray([r["step"] for r in records], float)}
+    for name in sorted(names):
+        values = np.asarray([r["losses"][name] for r in records], float)
+        if values.shape == (len(records), seeds):
+            out[name] = values
+    return out
 
 
 def unique_methods(runs: list[Run]) -> list[Run]:

@@ -428,3 +428,53 @@ def _csv(path: Path, header: list[str], rows: list[list]) -> None:
         writer.writerow(header)
         for row in rows:
             writer.writerow([f"{v:.6g}" if isinstance(v, float | np.floating) else v for v in row])
+
+
+#: Training diagnostics plotted per method (AmelPredSto's investigation), with labels.
+DIAGNOSTICS = {
+    "repr_loss": "representation loss",
+    "critic_loss": "critic loss",
+    "repr_sigma": "Sto encoder sigma (mean)",
+    "repr_sigma_min": "Sto encoder sigma (min)",
+    "repr_kl": "KL (Sto loss)",
+    "repr_z_abs": "mean |z|",
+    "repr_z_saturated": "fraction of |z| > 0.99",
+    "grad_norm_encoder_critic": "encoder gradient norm from the critic loss",
+    "grad_norm_encoder_repr": "encoder gradient norm from the representation loss",
+}
+
+
+def diagnostics_section(ctx: Context) -> None:
+    """Training diagnostics over the chunks: mean and std across seeds, one figure per
+    quantity that some run logged (representation losses, Sto sigma and KL, latent
+    saturation, the encoder's gradient norms from each loss)."""
+    logged = {key: [m for m, r in ctx.runs.items() if key in r.training] for key in DIAGNOSTICS}
+    logged = {k: v for k, v in logged.items() if v}
+    if not logged:
+        return
+    ctx.md.heading(2, "Training diagnostics")
+    ctx.md.text(
+        "Per chunk (9 000 env steps at the paper preset): mean over the chunk's updates, "
+        "then mean (line) and standard deviation (band) across seeds."
+    )
+    rows = []
+    for key, members in logged.items():
+        bands = {}
+        for m in members:
+            tr = ctx.runs[m].training
+            mean, std = tr[key].mean(1), tr[key].std(1)
+            bands[m] = Band(tr["step"] / 1e3, mean, mean - std, mean + std)
+            rows += [[m, key, int(s), float(v)] for s, v in zip(tr["step"], mean, strict=True)]
+        file = f"figures/diagnostic_{key}.png"
+        bands_figure(
+            bands,
+            ctx.styles,
+            ctx.out_dir / file,
+            title=DIAGNOSTICS[key],
+            xlabel=STEPS_LABEL,
+            ylabel=DIAGNOSTICS[key],
+            markers=False,
+        )
+        ctx.md.image(DIAGNOSTICS[key], file)
+    _csv(ctx.out_dir / "tables" / "diagnostics.csv", ["method", "name", "step", "mean"], rows)
+    ctx.md.link("CSV", "tables/diagnostics.csv")
