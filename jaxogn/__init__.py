@@ -1,8 +1,22 @@
 """jaxogn: end-to-end vectorised JAX training for Crazyflie object-goal navigation.
 
-Submodules (all pure functions over pytrees): ``vehicle``, ``dynamics``, ``pid``,
-``task``, ``sensors``, ``reward``, ``env``, ``wrappers``, ``expert``, ``replay``,
-``agents``, ``amelpred``, ``train``, ``evaluate``, ``metrics``, ``stats``, ``report``.
+Public modules (pure functions over pytrees; the README's "Layout" says what each
+room may import):
+
+- ``jaxogn.sim.vehicle``, ``jaxogn.sim.dynamics``, ``jaxogn.sim.mjx_backend``: the
+  vehicle and its physics.
+- ``jaxogn.pid``: the firmware's cascaded PID; ``jaxogn.pallas_rollout``: an agent
+  step's physics as one GPU kernel.
+- ``jaxogn.task.params``, ``jaxogn.task.sensors``, ``jaxogn.task.reward``: the task.
+- ``jaxogn.env``: the OGN env (reset/step); ``jaxogn.envs.wrappers``,
+  ``jaxogn.envs.expert``, ``jaxogn.envs.gym_env``: its front ends.
+- ``jaxogn.amelpred``, ``jaxogn.representations``: state representations.
+- ``jaxogn.agents``: DQN, TD3, SAC; ``jaxogn.replay``: the replay buffer.
+- ``jaxogn.training``: ``trainer`` (``make_train``), ``evaluate``, ``metrics``, ``sweep``.
+- ``jaxogn.analysis``: ``stats``, ``report``, ``figures``, ``cost``, ``render``.
+- ``jaxogn.experiment``: run directories, the runner, the paper's grid.
+- ``jaxogn.export``: policies for deployment.
+- ``jaxogn.methods``, ``jaxogn.config``: names and configuration.
 """
 
 __version__ = "0.2.0"

@@ -65,7 +65,7 @@ class EnvParams:
         unroll_periods: also unroll the ``k_max`` control periods of an agent step
             (static; straight-line code for the whole step, no while loop).
         rollout: 'jax' (default) or 'pallas': run ``hold_action`` as one Pallas kernel
-            per agent step (``jaxogn.sim.pallas_rollout``; analytic backend, concrete
+            per agent step (``jaxogn.pallas_rollout``; analytic backend, concrete
             params, no gradients) (static).
     """
 
@@ -180,7 +180,7 @@ def control_period(params: EnvParams, sim: SimState, command) -> SimState:
 def hold_action(params: EnvParams, sim: SimState, command, k) -> SimState:
     """Hold ``command`` for ``k`` control periods (``k_max`` run, the rest masked)."""
     if params.rollout == "pallas":
-        from jaxogn.sim.pallas_rollout import hold_action_pallas
+        from jaxogn.pallas_rollout import hold_action_pallas
 
         return hold_action_pallas(params, sim, command, k)
     unroll = params.k_max if params.unroll_periods else 1

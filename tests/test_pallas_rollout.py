@@ -1,4 +1,4 @@
-"""The Pallas rollout (``jaxogn.sim.pallas_rollout``) against the vector-form reference
+"""The Pallas rollout (``jaxogn.pallas_rollout``) against the vector-form reference
 ``env.hold_action``: the component form in plain JAX, the kernel (interpret mode on
 the CPU) for each k in {5, 6, 7} and for k_min == k_max, under two levels of vmap, a
 whole ``env.step`` with ``rollout="pallas"``, and the kernel's Triton lowering (done
@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from jaxogn import env
+from jaxogn import pallas_rollout as pr
 from jaxogn.env import EnvParams
-from jaxogn.sim import pallas_rollout as pr
 from jaxogn.task.params import action_to_command
 
 RTOL = ATOL = 1e-5
@@ -94,7 +94,7 @@ def test_pack_unpack_round_trip(build):
     assert tuple(comps) == pr.COMPONENTS
     assert all(v.shape == (NUM_ENVS,) for v in comps.values())
     assert comps["pid_tick"].dtype == jnp.int32
-    back = pr.unpack(comps)
+    back = pr.unpack(comps, sims)
     jax.tree.map(np.testing.assert_array_equal, back, sims)
 
 
@@ -106,7 +106,7 @@ def test_component_form_in_plain_jax_matches_reference(build, params):
     @jax.jit
     def components(sims, commands, periods):
         cmd = tuple(commands[:, i] for i in range(4))
-        return pr.unpack(pr.hold_action_components(consts, pr.pack(sims), cmd, periods))
+        return pr.unpack(pr.hold_action_components(consts, pr.pack(sims), cmd, periods), sims)
 
     got = components(sims, commands, periods)
     assert_same_sim(got, reference(params)(sims, commands, periods))

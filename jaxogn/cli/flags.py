@@ -14,34 +14,33 @@ class UsageError(ValueError):
     """Bad command-line input (exit status 2)."""
 
 
-def positive_int(text: str) -> int:
+def _number(text: str, kind: type, above_zero: bool):
+    """``kind(text)``, > 0 (``above_zero``) or >= 0, else an argparse type error."""
     try:
-        value = int(text)
+        value = kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value <= 0:
+        what = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if above_zero and not value > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
-
-
-def nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
+    if not above_zero and value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
     return value
 
 
+def positive_int(text: str) -> int:
+    """An integer > 0."""
+    return _number(text, int, True)
+
+
+def nonneg_int(text: str) -> int:
+    """An integer >= 0."""
+    return _number(text, int, False)
+
+
 def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
+    """A number > 0."""
+    return _number(text, float, True)
 
 
 #: Run fields settable from the command line: flag -> (TrainConfig field, type).

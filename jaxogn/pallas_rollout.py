@@ -41,17 +41,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as plt
 
-from jaxogn.env import EnvParams, SimState
 from jaxogn.pid import LoopState, PIDState, wrap_deg
 from jaxogn.sim.dynamics import RigidBody
 from jaxogn.sim.vehicle import PWM_MAX
 from jaxogn.validation import concrete
+
+if TYPE_CHECKING:  # the env imports this module when its rollout is 'pallas'
+    from jaxogn.env import EnvParams, SimState
 
 #: Components of one env's physical state, in kernel argument order: rigid body
 #: (position m, quaternion w x y z, world velocity m/s, body rate rad/s), lagged
@@ -130,8 +133,9 @@ def pack(sim: SimState) -> dict[str, jnp.ndarray]:
     return {name: out[name] for name in COMPONENTS}
 
 
-def unpack(c: dict[str, jnp.ndarray]) -> SimState:
-    """Inverse of ``pack``: components of shape B -> ``SimState`` with leaves B + (n,)."""
+def unpack(c: dict[str, jnp.ndarray], like: SimState) -> SimState:
+    """Inverse of ``pack``: components of shape B -> a ``SimState`` (of the type of
+    ``like``) with leaves B + (n,)."""
 
     def vec(*names):
         return jnp.stack([c[n] for n in names], axis=-1)
@@ -145,7 +149,7 @@ def unpack(c: dict[str, jnp.ndarray]) -> SimState:
         return LoopState(integ=c[f"pid_{name}_integ"], prev=c[f"pid_{name}_prev"])
 
     loops = {name: loop(name, pair) for name, pair in PID_LOOPS}
-    return SimState(
+    return like.replace(
         body=RigidBody(
             pos=vec("pos_x", "pos_y", "pos_z"),
             quat=vec("quat_w", "quat_x", "quat_y", "quat_z"),
@@ -629,4 +633,4 @@ def hold_action_pallas(
     periods = jnp.broadcast_to(jnp.asarray(k, jnp.int32), batch)
     flat = tuple(comps[name] for name in COMPONENTS) + cmd + (periods,)
     out = _rollout(consts, bool(interpret))(flat)
-    return unpack(dict(zip(COMPONENTS, out, strict=True)))
+    return unpack(dict(zip(COMPONENTS, out, strict=True)), sim)
