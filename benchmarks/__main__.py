@@ -263,25 +263,50 @@ def summary(info: dict, mode: str, done: dict, log: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def parse_args(argv) -> argparse.Namespace:
+def build_parser(prog: str = "python -m benchmarks") -> argparse.ArgumentParser:
+    """The suite's parser; ``prog`` names the command (``jaxogn bench`` there)."""
     parser = argparse.ArgumentParser(
-        prog="python -m benchmarks",
+        prog=prog,
         description="The benchmark suite: env, training, evaluation, latency, peers and the "
         "paper protocol, as JSON files, suite.json and summary.md under --out.",
     )
-    parser.add_argument("--out", default="bench-results", help="output folder (flat)")
+    parser.add_argument(
+        "--out", default="bench-results", help="output folder, flat (default %(default)s)"
+    )
     parser.add_argument("--quick", action="store_true", help="tiny sizes (CPU, CI)")
     parser.add_argument("--device-suite", action="store_true", help="budgeted one-GPU suite")
-    parser.add_argument("--only", type=str_list, default=None, help=f"stages of {STAGES}")
-    parser.add_argument("--budget-s", type=float, default=None, help="time budget of the run")
+    parser.add_argument(
+        "--only",
+        type=str_list,
+        default=None,
+        help=f"comma-separated stages of {', '.join(STAGES)} (default: all)",
+    )
+    parser.add_argument(
+        "--budget-s",
+        type=float,
+        default=None,
+        help=f"time budget of the run, s (default: none; {DEVICE_BUDGET_S:.0f} with "
+        "--device-suite)",
+    )
     parser.add_argument("--paper-protocol", action="store_true", help="plain mode: add it")
-    parser.add_argument("--protocol-steps", type=int, default=None, help="steps per seed")
+    parser.add_argument(
+        "--protocol-steps",
+        type=int,
+        default=None,
+        help="protocol steps per seed (default: 400 with --quick, fitted to the budget "
+        "with --device-suite, else 450 000)",
+    )
     parser.add_argument(
         "--jax-cache",
         default=None,
         help="persistent XLA compilation cache folder: a second run on the same machine "
-        "skips compiling (its compile times are then cache loads)",
+        "skips compiling (its compile times are then cache loads; default: none)",
     )
+    return parser
+
+
+def parse_args(argv, prog: str = "python -m benchmarks") -> argparse.Namespace:
+    parser = build_parser(prog)
     args = parser.parse_args(argv)
     if args.only is not None:
         unknown = sorted(set(args.only) - set(STAGES))
@@ -327,10 +352,10 @@ def run_stages(stages, settings: dict, total: Budget, out: Path, mode: str, quic
     return failed
 
 
-def main(argv=None) -> int:
+def main(argv=None, prog: str = "python -m benchmarks") -> int:
     """Run the suite; 0 when every stage completed, 1 when one failed (the others
-    still ran and every file was written)."""
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+    still ran and every file was written). ``prog`` names the command in messages."""
+    args = parse_args(sys.argv[1:] if argv is None else argv, prog)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     device = args.device_suite

@@ -14,12 +14,21 @@ DESCRIPTION = (
 )
 
 
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxogn cost", description=DESCRIPTION)
+    p.add_argument(
+        "--obs",
+        choices=tuple(OBS_DIMS)[1:],
+        default="ts",
+        help="observation the networks take (default %(default)s)",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of markdown")
+    return p
+
+
 def main(argv: list[str] | None = None) -> int:
     """``jaxogn cost [--obs ts|tc] [--json]``: print the table."""
-    p = argparse.ArgumentParser(prog="jaxogn cost", description=DESCRIPTION)
-    p.add_argument("--obs", choices=tuple(OBS_DIMS)[1:], default="ts")
-    p.add_argument("--json", action="store_true", help="print JSON instead of markdown")
-    args = p.parse_args(argv)
+    args = build_parser().parse_args(argv)
     rows = paper_table(args.obs)
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
     return 0

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from jaxogn.config import BACKENDS, PRESETS, ConfigError
+from jaxogn.config import BACKENDS, PRESET_HELP, PRESETS, ConfigError
 from jaxogn.methods import ALGOS, OBSERVATIONS, REPRS
 
 EXIT_USAGE = 2
+#: Exit status after Ctrl-C (128 + SIGINT, as shells report it).
+EXIT_INTERRUPTED = 130
 
 
 class UsageError(ValueError):
@@ -56,30 +58,108 @@ RUN_FLAGS = {
     "eval_trials": ("eval_trials", positive_int),
 }
 AGENT_FLAGS = {"batch_size": ("batch_size", positive_int), "lr": ("lr", positive_float)}
+#: What each of ``RUN_FLAGS`` and ``AGENT_FLAGS`` sets (the default is added from the presets).
+FLAG_HELP = {
+    "seeds": "seeds trained in parallel",
+    "seed": "base seed: seed i of a run uses split(PRNGKey(seed), seeds)[i]",
+    "steps": "env transitions per seed",
+    "num_envs": "parallel envs per seed",
+    "chunk_steps": "transitions per seed between logs, evaluations and checkpoints",
+    "learning_starts": "random-action transitions per seed before the first update",
+    "buffer_size": "replay buffer capacity per seed, transitions",
+    "eval_trials": "evaluation episodes per target and seed",
+    "batch_size": "replay batch per update",
+    "lr": "Adam learning rate of actor and critic",
+}
+
+
+def _text(value) -> str:
+    if isinstance(value, tuple):
+        return ",".join(str(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def preset_default(get) -> str:
+    """'default N', or 'default: paper N, fast M, ...' (per algorithm where they differ)
+    of the value ``get(config)`` of the presets' configs."""
+    from jaxogn.config import make_config
+
+    per_preset = {}
+    for preset in PRESETS:
+        by_value: dict[str, list[str]] = {}
+        for algo in ALGOS:
+            by_value.setdefault(_text(get(make_config(algo, "none", preset))), []).append(algo)
+        if len(by_value) == 1:
+            per_preset[preset] = next(iter(by_value))
+        else:
+            per_preset[preset] = ", ".join(f"{'/'.join(a)} {v}" for v, a in by_value.items())
+    if len(set(per_preset.values())) == 1:
+        return f"default {next(iter(per_preset.values()))}"
+    return "default: " + "; ".join(f"{p} {v}" for p, v in per_preset.items())
+
+
+def preset_help() -> str:
+    """The ``--preset`` help: what each preset is."""
+    return "run preset (default paper): " + "; ".join(f"{p}: {h}" for p, h in PRESET_HELP.items())
+
+
+def add_run_flags(p: argparse.ArgumentParser, flags: dict = RUN_FLAGS) -> None:
+    """``flags`` (``RUN_FLAGS``, ``AGENT_FLAGS``) as options, each help with its default."""
+    sections = {"agent": ("batch_size", "lr")}
+    for flag, (field, kind) in flags.items():
+        if flag in sections["agent"]:
+            get = lambda c, f=field: getattr(c.agent, f)
+        else:
+            get = lambda c, f=field: getattr(c, f)
+        p.add_argument(
+            "--" + flag.replace("_", "-"),
+            type=kind,
+            default=None,
+            help=f"{FLAG_HELP[flag]} ({preset_default(get)})",
+        )
+
+
+def eval_chunks_help() -> str:
+    return (
+        "comma-separated chunks after which to evaluate "
+        f"({preset_default(lambda c: c.eval_chunks)})"
+    )
 
 
 def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None:
     """Flags that select and override a configuration."""
     if single:
-        p.add_argument("--algo", choices=ALGOS, default="td3", help="RL algorithm")
-        p.add_argument("--repr", choices=REPRS, default="amelpred-sto", help="state representation")
+        p.add_argument(
+            "--algo", choices=ALGOS, default="td3", help="RL algorithm (default %(default)s)"
+        )
+        p.add_argument(
+            "--repr",
+            choices=REPRS,
+            default="amelpred-sto",
+            help="state representation (default %(default)s)",
+        )
         p.add_argument(
             "--obs",
             choices=OBSERVATIONS,
             default="ts",
-            help="observation: target sensors (ts) or target coordinates (tc)",
+            help="observation: target sensors (ts) or target coordinates (tc) "
+            "(default %(default)s)",
         )
-    p.add_argument("--preset", choices=PRESETS, default="paper", help="run preset")
-    p.add_argument("--backend", choices=BACKENDS, default="analytic", help="physics backend")
-    for flag, (_, kind) in {**RUN_FLAGS, **AGENT_FLAGS}.items():
-        p.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
+    p.add_argument("--preset", choices=PRESETS, default="paper", help=preset_help())
     p.add_argument(
-        "--eval-chunks",
-        default=None,
-        help="comma-separated chunks after which to evaluate (default: preset's)",
+        "--backend",
+        choices=BACKENDS,
+        default="analytic",
+        help="physics backend (default %(default)s)",
     )
+    add_run_flags(p, {**RUN_FLAGS, **AGENT_FLAGS})
+    p.add_argument("--eval-chunks", default=None, help=eval_chunks_help())
     p.add_argument(
-        "--checkpoint-every", type=positive_int, default=5, help="chunks between checkpoints"
+        "--checkpoint-every",
+        type=positive_int,
+        default=1,
+        help="chunks between checkpoints (default 1: Ctrl-C loses at most the chunk "
+        "in progress; the last chunk always saves)",
     )
     p.add_argument(
         "--devices",
@@ -87,7 +167,9 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
         default=None,
         help="devices to shard the seeds over (default: all visible)",
     )
-    p.add_argument("--resume", action="store_true", help="continue an existing run")
+    p.add_argument(
+        "--resume", action="store_true", help="continue an existing run from its last checkpoint"
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 

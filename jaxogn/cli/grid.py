@@ -7,7 +7,14 @@ import sys
 from pathlib import Path
 
 from jaxogn.analysis.report import ReportError
-from jaxogn.cli.flags import EXIT_USAGE, RUN_FLAGS, parse_eval_chunks, run_overrides
+from jaxogn.cli.flags import (
+    EXIT_USAGE,
+    add_run_flags,
+    eval_chunks_help,
+    parse_eval_chunks,
+    preset_help,
+    run_overrides,
+)
 from jaxogn.config import PRESETS, ConfigError
 from jaxogn.experiment.grid import grid_configs, run_grid
 from jaxogn.experiment.rundir import RunDirError
@@ -15,22 +22,35 @@ from jaxogn.experiment.rundir import RunDirError
 DESCRIPTION = "Train and evaluate every configuration of the paper, then write the report."
 
 
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxogn grid", description=DESCRIPTION)
+    p.add_argument("--preset", choices=PRESETS, default="paper", help=preset_help())
+    p.add_argument(
+        "--out", type=Path, default=None, help="grid directory (default: runs/grid-<preset>)"
+    )
+    p.add_argument(
+        "--only",
+        default=None,
+        help="comma-separated methods, e.g. td3,sac-tc (default: every method)",
+    )
+    add_run_flags(p)
+    p.add_argument("--eval-chunks", default=None, help=eval_chunks_help())
+    p.add_argument(
+        "--reps", type=int, default=2000, help="bootstrap replications (default %(default)s)"
+    )
+    p.add_argument(
+        "--devices", type=int, default=None, help="devices to use (default: all visible)"
+    )
+    p.add_argument("--no-report", action="store_true", help="train and evaluate only")
+    p.add_argument("--resume", action="store_true", help="continue an existing grid")
+    p.add_argument("--force", action="store_true", help="overwrite an existing grid")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return p
+
+
 def main(argv: list[str] | None = None) -> int:
     """``jaxogn grid --preset paper [--out DIR] [--only M,...] [--seeds N] [--steps N]``."""
-    p = argparse.ArgumentParser(prog="jaxogn grid", description=DESCRIPTION)
-    p.add_argument("--preset", choices=PRESETS, default="paper")
-    p.add_argument("--out", type=Path, default=None, help="grid directory (runs/grid-<preset>)")
-    p.add_argument("--only", default=None, help="comma-separated methods, e.g. td3,sac-tc")
-    for flag, (_, kind) in RUN_FLAGS.items():
-        p.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
-    p.add_argument("--eval-chunks", default=None, help="comma-separated chunks to evaluate")
-    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
-    p.add_argument("--devices", type=int, default=None, help="devices (default: all visible)")
-    p.add_argument("--no-report", action="store_true")
-    p.add_argument("--resume", action="store_true")
-    p.add_argument("--force", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
-    args = p.parse_args(argv)
+    args = build_parser().parse_args(argv)
     try:
         overrides = run_overrides(args)
         eval_chunks = parse_eval_chunks(args.eval_chunks)

@@ -1,4 +1,4 @@
-"""The ``jaxogn`` command line.
+"""Train, evaluate, export and report the jaxogn object-goal navigation agents.
 
     jaxogn train [--algo td3 --repr amelpred-sto --obs ts --preset paper ...]
     jaxogn eval RUN_DIR_OR_CHECKPOINT
@@ -10,16 +10,22 @@
     jaxogn render EVAL_NPZ --out flight.gif
 
 Invalid input exits with status 2 and a one-line reason, before any compilation.
+Ctrl-C during ``jaxogn train`` exits with status 130 and one line: what was saved and
+the command that resumes it.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import os
+import shlex
 import sys
 from pathlib import Path
 
 from jaxogn.cli.export import add_export_parser
 from jaxogn.cli.flags import (
+    EXIT_INTERRUPTED,
     EXIT_USAGE,
     UsageError,
     add_config_flags,
@@ -40,21 +46,55 @@ def cmd_train(args) -> int:
     config = config_from_args(args, args.algo, args.repr, args.obs)
     sweep = parse_sweep(args.sweep) if args.sweep else None
     out = Path(args.out) if args.out else default_run_dir(config)
-    _, records = runner.run(
-        config,
-        out,
-        resume=args.resume,
-        force=args.force,
-        checkpoint_every=args.checkpoint_every,
-        progress=not args.no_progress,
-        devices=args.devices,
-        sweep=sweep,
-    )
+    try:
+        _, records = runner.run(
+            config,
+            out,
+            resume=args.resume,
+            force=args.force,
+            checkpoint_every=args.checkpoint_every,
+            progress=not args.no_progress,
+            devices=args.devices,
+            sweep=sweep,
+        )
+    except runner.Interrupted as e:
+        print(interrupted_line(e, out, config.chunk_steps, args.argv), file=sys.stderr)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        # The block, evaluation or compilation in flight is abandoned, not awaited.
+        os._exit(EXIT_INTERRUPTED)
     evals = [r for r in records if r["kind"] == "eval"]
     if evals and sweep is None:
         print(format_eval(config.method, evals[-1]))
     print(f"run directory: {out}")
     return 0
+
+
+def resume_command(argv: list[str], out: Path) -> str:
+    """The ``jaxogn train`` command line that continues the run of ``argv`` in ``out``."""
+    args = [a for a in argv if a != "--force"]
+    if not any(a == "--out" or a.startswith("--out=") for a in args):
+        args += ["--out", str(out)]
+    if "--resume" not in args:
+        args.append("--resume")
+    return "jaxogn " + shlex.join(args)
+
+
+def interrupted_line(e, out: Path, chunk_steps: int, argv: list[str]) -> str:
+    """The one line printed on Ctrl-C: what is kept, what is lost, how to resume.
+    ``e``: the runner's ``Interrupted`` (last checkpointed chunk, chunk running)."""
+    saved = e.saved or 0
+    if saved:
+        kept = f"kept chunks 1-{saved} of {e.chunks} (step {saved * chunk_steps}) in {out}"
+    else:
+        kept = f"no checkpoint yet in {out}"
+    if e.chunk <= saved:
+        lost = "nothing lost"
+    elif e.chunk == saved + 1:
+        lost = f"lost the unfinished chunk {e.chunk}"
+    else:
+        lost = f"lost chunks {saved + 1}-{e.chunk} (the last unfinished)"
+    return f"jaxogn train: interrupted: {kept}, {lost}; resume with: {resume_command(argv, out)}"
 
 
 def format_eval(method: str, record: dict) -> str:
@@ -75,6 +115,11 @@ def cmd_eval(args) -> int:
     path = Path(args.checkpoint)
     chunk = None
     if path.parent.name == "checkpoints":
+        if not path.name.isdigit():
+            raise UsageError(
+                f"{args.checkpoint}: a checkpoint is RUN/checkpoints/N with N a chunk number "
+                f"(saved: {', '.join(_saved_chunks(path.parent)) or 'none'}), or give RUN alone"
+            )
         chunk, path = int(path.name), path.parent.parent
     if not (path / "config.json").exists():
         raise UsageError(f"{args.checkpoint}: not a run directory or checkpoint (no config.json)")
@@ -98,11 +143,20 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def _saved_chunks(checkpoints: Path) -> list[str]:
+    return sorted((p.name for p in checkpoints.glob("*") if p.name.isdigit()), key=int)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxogn", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("train", help="train one configuration (all seeds at once)")
+    p = sub.add_parser(
+        "train",
+        help="train one configuration (all seeds at once)",
+        description="Train one configuration, all seeds at once, into a run directory "
+        "(Ctrl-C stops it resumably).",
+    )
     add_config_flags(p)
     p.add_argument("--out", default=None, help="run directory (default: runs/<method>-<preset>)")
     p.add_argument(
@@ -110,15 +164,31 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="NAME=V1,V2,...[;NAME=...]",
         help="train every value of lr, repr_lr, tau, repr_tau, repr_coef or gamma "
-        "in one compiled program, a run directory per value",
+        "in one compiled program, a run directory per value (default: no sweep)",
     )
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("eval", help="evaluate a checkpoint with the 24 x trials protocol")
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a checkpoint with the 24 x trials protocol",
+        description="Evaluate a checkpoint on every target with the protocol's trials.",
+    )
     p.add_argument("checkpoint", help="run directory (latest checkpoint) or RUN/checkpoints/N")
-    p.add_argument("--trials", type=positive_int, default=None)
-    p.add_argument("--devices", type=positive_int, default=None)
-    p.add_argument("--out", default=None, help="write the per-episode arrays to this .npz")
+    p.add_argument(
+        "--trials",
+        type=positive_int,
+        default=None,
+        help="episodes per target and seed (default: the run's eval_trials)",
+    )
+    p.add_argument(
+        "--devices",
+        type=positive_int,
+        default=None,
+        help="devices to shard the seeds over (default: all visible)",
+    )
+    p.add_argument(
+        "--out", default=None, help="write the per-episode arrays to this .npz (default: none)"
+    )
     p.set_defaults(func=cmd_eval)
 
     add_export_parser(sub)
@@ -131,10 +201,10 @@ def build_parser() -> argparse.ArgumentParser:
 #: or the checkout's ``benchmarks`` package for bench): name -> help.
 DELEGATED = {
     "grid": "train and evaluate every configuration of the paper, then report",
-    "report": "statistics, figures and report.md from run directories",
-    "cost": "complexity table (params and MACs) of every method",
+    "report": "write statistics, figures and report.md from run directories",
+    "cost": "print the complexity table (parameters and MACs) of every method",
     "render": "replay an evaluated flight through MuJoCo's renderer",
-    "bench": "the benchmark suite (jaxogn bench, from a repository checkout)",
+    "bench": "run the benchmark suite (jaxogn bench, from a repository checkout)",
 }
 
 
@@ -150,7 +220,7 @@ def _delegated_main(name: str):
     elif name == "render":
         from jaxogn.cli import render as module
     else:
-        module = _benchmarks_main()
+        return functools.partial(_benchmarks_main().main, prog="jaxogn bench")
     return module.main
 
 
@@ -185,6 +255,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse prints its one-line reason and exits 2
         return int(e.code or 0)
+    args.argv = argv
     from jaxogn.experiment.rundir import RunDirError
 
     try:

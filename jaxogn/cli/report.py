@@ -34,30 +34,47 @@ def _point(text: str) -> tuple[float, float, float]:
     return x, y, z
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``jaxogn report`` command line; returns the exit status (2 on bad input)."""
+def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxogn report", description=DESCRIPTION)
-    parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
-    parser.add_argument("--out", type=Path, default=Path("report"), help="output directory")
-    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
-    parser.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
-    parser.add_argument("--normaliser", default="TD3", help="method whose max return normalises")
+    parser.add_argument(
+        "run_dirs", nargs="+", type=Path, metavar="RUN_DIR", help="run directories to compare"
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("report"), help="output directory (default report)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument(
+        "--reps", type=int, default=2000, help="bootstrap replications (default 2000)"
+    )
+    parser.add_argument(
+        "--normaliser",
+        default="TD3",
+        help="method whose maximum mean return normalises the scores (default TD3)",
+    )
     parser.add_argument(
         "--pair",
         action="append",
         type=_pair,
         metavar="X:Y",
-        help="probability-of-improvement pair (repeatable)",
+        help="probability-of-improvement pair, repeatable (default: each family's pairs)",
     )
     parser.add_argument(
         "--target",
         action="append",
         type=_point,
         metavar="X,Y,Z",
-        help="trajectory target position in m (repeatable)",
+        help="trajectory target position in m, repeatable (default: the paper's figure targets)",
     )
     parser.add_argument("--method", help="method of the trajectory figures (default: best IQM)")
-    parser.add_argument("--trajectory-seed", type=int, default=0, help="seed index drawn")
+    parser.add_argument(
+        "--trajectory-seed", type=int, default=0, help="seed index drawn (default 0)"
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``jaxogn report`` command line; returns the exit status (2 on bad input)."""
+    parser = build_parser()
     try:
         args = parser.parse_args(argv)
         path = build_report(

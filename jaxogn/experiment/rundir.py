@@ -23,6 +23,7 @@ writes; every process checks, and all wait for each other around the writes.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 from collections.abc import Callable
@@ -47,15 +48,26 @@ def eval_name(step: int) -> str:
 
 
 def read_config(path: Path) -> TrainConfig:
-    """The TrainConfig of a config.json (extra keys such as 'method' ignored)."""
-    saved = json.loads(Path(path).read_text())
-    return TrainConfig.from_dict({k: v for k, v in saved.items() if k in TrainConfig().to_dict()})
+    """The TrainConfig of a config.json (extra keys such as 'method' ignored);
+    ``RunDirError`` when it is not one."""
+    try:
+        saved = json.loads(Path(path).read_text())
+        fields = {k: v for k, v in saved.items() if k in TrainConfig().to_dict()}
+        return TrainConfig.from_dict(fields)
+    except (ValueError, TypeError, KeyError, AttributeError, UnicodeDecodeError) as e:
+        reason = " ".join(str(e).split()) or type(e).__name__
+        raise RunDirError(
+            f"{path}: not a valid config.json ({reason}); restore it, or start the run "
+            "again with --force"
+        ) from None
 
 
 def _claim(path: Path, resume: bool, force: bool, writer: bool, mismatch: Callable) -> bool:
     """Check (every process) and clear (the writer, on ``force``) a directory about to
     hold a run or sweep; ``mismatch()`` -> reason why a resume does not fit, or None.
     Returns whether an existing directory is resumed."""
+    if path.exists() and not path.is_dir():
+        raise RunDirError(f"{path} is a file, not a run directory; choose another --out")
     exists = any((path / f).exists() for f in ("config.json", "metrics.jsonl", SWEEP_FILE))
     if exists and resume:
         reason = mismatch()
@@ -248,13 +260,34 @@ class Checkpoints:
 
     def saved_runs(self, chunk: int) -> int:
         """Length of the run axis (padding included) of the state saved at ``chunk``."""
-        leaves = jax.tree.leaves(self.manager.item_metadata(chunk).tree["seeds"])
-        return leaves[0].shape[0]
+        with self._readable(chunk):
+            leaves = jax.tree.leaves(self.manager.item_metadata(chunk).tree["seeds"])
+            return leaves[0].shape[0]
 
     def restore(self, chunk: int, abstract):
         """The state saved at ``chunk`` with the shapes, dtypes and shardings of
         ``abstract`` (a pytree of ``jax.ShapeDtypeStruct``)."""
-        return self.manager.restore(chunk, args=ocp.args.StandardRestore(abstract))
+        with self._readable(chunk):
+            return self.manager.restore(chunk, args=ocp.args.StandardRestore(abstract))
+
+    @contextlib.contextmanager
+    def _readable(self, chunk: int):
+        """Any failure to read checkpoint ``chunk`` (truncated or missing files) as a
+        ``RunDirError`` naming it and the other checkpoints."""
+        if chunk not in self.manager.all_steps():
+            raise RunDirError(f"{self.path / str(chunk)}: no such checkpoint ({self._saved()})")
+        try:
+            yield
+        except Exception as e:  # noqa: BLE001 - orbax and tensorstore raise many kinds
+            reason = " ".join(str(e).split())[:160] or type(e).__name__
+            raise RunDirError(
+                f"{self.path / str(chunk)}: checkpoint unreadable, truncated or incomplete "
+                f"({type(e).__name__}: {reason}); use another ({self._saved()}) or retrain"
+            ) from None
+
+    def _saved(self) -> str:
+        steps = sorted(self.manager.all_steps())
+        return "saved: " + (", ".join(f"checkpoints/{s}" for s in steps) if steps else "none")
 
     def close(self) -> None:
         if self._manager is not None:

@@ -21,7 +21,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxogn.config import TrainConfig
-from jaxogn.experiment import sweep_summary
+from jaxogn.experiment import interrupt, sweep_summary
+from jaxogn.experiment.interrupt import Interrupted
+from jaxogn.experiment.progress import CpuEstimate
 from jaxogn.experiment.rundir import (
     SWEEP_FILE,
     Checkpoints,
@@ -104,7 +106,7 @@ def run(
     *,
     resume: bool = False,
     force: bool = False,
-    checkpoint_every: int = 5,
+    checkpoint_every: int = 1,
     progress: bool = True,
     on_record: Callable[[dict], None] | None = None,
     stop_after: int | None = None,
@@ -117,7 +119,7 @@ def run(
         resume: continue from the last checkpoint of ``out_dir``.
         force: delete an existing run in ``out_dir`` first.
         checkpoint_every: chunks between checkpoints (the last chunk always saves).
-        progress: show a progress bar (steps/s, ETA).
+        progress: show a progress bar (steps/s, ETA from the rate after compilation).
         on_record: called with every metrics record as it is written.
         stop_after: stop after this many chunks in total (tests of ``--resume``).
         devices: shard the runs over this many devices (default: all visible).
@@ -128,6 +130,11 @@ def run(
     Returns:
         (final train state, padding included; the metrics records of this call, each
         tagged with its point's label under 'sweep' when sweeping).
+
+    Raises:
+        Interrupted: on SIGINT (in the main thread), within about a block of work:
+            the files and checkpoints written so far are kept (``saved``: the last
+            checkpointed chunk, which ``resume=True`` continues from).
     """
     distributed.initialize_distributed()
     trainer = make_train(config, sweep=sweep, mesh=distributed.make_mesh(devices))
@@ -149,16 +156,11 @@ def run(
             out.truncate_after(start)
     end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
     layout = distributed.describe(trainer.mesh, trainer.num_runs, trainer.padded_runs)
-    if writer:
-        tqdm.write(f"[{config.method}] {layout}")
-    bar = tqdm(
-        total=config.total_steps,
-        initial=start * config.chunk_steps,
-        unit="step",
-        disable=not (progress and writer),
-        dynamic_ncols=True,
-        desc=config.method,
-    )
+    say = tqdm.write if writer else lambda line: None
+    say(f"run directory: {out_dir}")
+    say(f"[{config.method}] {layout}")
+    bar = None
+    saved = start or None  # the last chunk with a checkpoint
     records = []
 
     def emit(point: int, record):
@@ -169,19 +171,41 @@ def run(
         if on_record is not None:
             on_record(record)
 
+    chunk = start + 1
+    restore_sigint = interrupt.catch_interrupts()
     try:
         t0 = time.perf_counter()
-        bar.set_description(f"{config.method} (compiling)")
-        run_block = trainer.block.lower(state).compile()
-        evaluate = trainer.evaluate.lower(state).compile()
-        bar.set_description(config.method)
+        say(f"[{config.method}] compiling...")
+        run_block, evaluate = interrupt.wait_for(
+            lambda: (trainer.block.lower(state).compile(), trainer.evaluate.lower(state).compile())
+        )
+        say(f"[{config.method}] compiled in {time.perf_counter() - t0:.1f} s")
+        bar = tqdm(
+            total=config.total_steps,
+            initial=start * config.chunk_steps,
+            unit="step",
+            disable=not (progress and writer),
+            dynamic_ncols=True,
+            desc=config.method,
+        )
+        platform = trainer.mesh.devices.flat[0].platform
+        estimate = CpuEstimate(
+            config, platform, trainer.block_iterations, start * config.iterations_per_chunk
+        )
+
+        def on_block(steps: int) -> None:
+            bar.update(steps)
+            line = estimate.block_done()
+            if line is not None:
+                bar.write(f"[{config.method}] {line}")
+
         compiled = {
             "kind": "compile",
             "chunk": start,
             "seconds": time.perf_counter() - t0,
             "devices": trainer.mesh.size,
             "processes": jax.process_count(),
-            "platform": trainer.mesh.devices.flat[0].platform,
+            "platform": platform,
             "runs": trainer.num_runs,
             "padded_runs": trainer.padded_runs,
         }
@@ -189,8 +213,9 @@ def run(
             emit(p, compiled)
         for chunk in range(start + 1, end + 1):
             t0 = time.perf_counter()
+            estimate.chunk_started()
             first_iteration = (chunk - 1) * config.iterations_per_chunk
-            state, logs = _run_chunk(trainer, run_block, state, bar)
+            state, logs = _run_chunk(trainer, run_block, state, on_block)
             logs["updates"] = trainer.chunk_updates(first_iteration)
             seconds = time.perf_counter() - t0
             for p in range(len(outputs)):
@@ -201,7 +226,9 @@ def run(
             )
             step = chunk * config.chunk_steps
             if chunk in config.eval_chunks:
-                results = distributed.fetch(evaluate(state))
+                results = evaluate(state)
+                interrupt.wait_ready(results)
+                results = distributed.fetch(results)
                 for p, out in enumerate(outputs):
                     mine = _point(results, trainer.point_runs(p))
                     out.save_eval(step, eval_arrays(trainer, mine, step))
@@ -215,30 +242,39 @@ def run(
                         )
             if chunk % checkpoint_every == 0 or chunk == end:
                 checkpoints.save(chunk, state)
+                saved = chunk
+            interrupt.check()
         if root is not None:
             _write_summary(root, writer)
+    except Interrupted:
+        raise Interrupted(saved, chunk, config.num_chunks) from None
     finally:
-        bar.close()
+        restore_sigint()
+        if bar is not None:
+            bar.close()
         for out in outputs:
             out.close()
         checkpoints.close()
     return state, records
 
 
-def _run_chunk(trainer: Trainer, run_block, state: TrainState, bar):
-    """One chunk as ``blocks_per_chunk`` compiled blocks; the progress bar advances per
-    block. The next block is queued before the last one's sums are fetched, so the
-    device never waits for the host. Returns (state, the chunk's host logs)."""
+def _run_chunk(trainer: Trainer, run_block, state: TrainState, on_block: Callable[[int], None]):
+    """One chunk as ``blocks_per_chunk`` compiled blocks; ``on_block(steps)`` after
+    each (the progress bar). The next block is queued before the last one's sums are
+    fetched, so the device never waits for the host; the waits raise ``Interrupted``
+    on SIGINT. Returns (state, the chunk's host logs)."""
     steps = trainer.block_iterations * trainer.config.num_envs
     sums, pending = [], None
     for _ in range(trainer.blocks_per_chunk):
         state, block_sums = run_block(state)
         if pending is not None:
+            interrupt.wait_ready(pending)
             sums.append(distributed.fetch(pending))
-            bar.update(steps)
+            on_block(steps)
         pending = block_sums
+    interrupt.wait_ready(pending)
     sums.append(distributed.fetch(pending))
-    bar.update(steps)
+    on_block(steps)
     return state, jax.tree.map(np.asarray, combine(sums))
 
 

@@ -1,0 +1,95 @@
+"""Ctrl-C for the host loop: a flag set by SIGINT, and waits that notice it.
+
+From ``catch_interrupts()`` until the call of the function it returns, SIGINT only
+sets a flag (a second one raises ``KeyboardInterrupt`` at once). The loop waits for
+compilation, blocks and evaluations with ``wait_for`` / ``wait_ready``, which poll the
+work and raise ``Interrupted`` within ``POLL_S`` of the signal; host work between the
+waits (metrics lines, evaluation files, checkpoint saves) is never cut in half.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Callable
+
+import jax
+
+POLL_S = 0.05
+
+
+class Interrupted(Exception):
+    """SIGINT arrived. ``saved``: the last chunk with a checkpoint (None: none);
+    ``chunk``: the chunk that was running; ``chunks``: the run's total."""
+
+    def __init__(self, saved: int | None = None, chunk: int = 0, chunks: int = 0):
+        super().__init__("interrupted")
+        self.saved, self.chunk, self.chunks = saved, chunk, chunks
+
+
+class _Flag:
+    def __init__(self):
+        self.set = False
+
+    def check(self) -> None:
+        if self.set:
+            raise Interrupted()
+
+
+_FLAG = _Flag()
+
+
+def catch_interrupts() -> Callable[[], None]:
+    """Make SIGINT set the flag (main thread only; elsewhere a no-op); returns the
+    function that restores the previous handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handler(signum, frame):
+        _FLAG.set = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second one: at once
+
+    previous = signal.signal(signal.SIGINT, handler)
+    _FLAG.set = False
+
+    def restore() -> None:
+        signal.signal(signal.SIGINT, previous)
+        _FLAG.set = False
+
+    return restore
+
+
+def check() -> None:
+    """Raise ``Interrupted`` if SIGINT arrived."""
+    _FLAG.check()
+
+
+def wait_ready(tree) -> None:
+    """Wait until every array of ``tree`` is computed, or raise ``Interrupted``."""
+    leaves = [x for x in jax.tree.leaves(tree) if isinstance(x, jax.Array)]
+    while True:
+        _FLAG.check()
+        if all(x.is_ready() for x in leaves):
+            return
+        time.sleep(POLL_S)
+
+
+def wait_for(fn: Callable):
+    """``fn()`` run in a daemon thread (compilation), or raise ``Interrupted``."""
+    result: dict = {}
+
+    def target():
+        try:
+            result["value"] = fn()
+        except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
+            result["error"] = e
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    while thread.is_alive():
+        _FLAG.check()
+        thread.join(POLL_S)
+    if "error" in result:
+        raise result["error"]
+    return result["value"]

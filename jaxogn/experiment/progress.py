@@ -1,0 +1,61 @@
+"""What the host loop tells a newcomer: how long a paper-preset run takes on a CPU.
+
+``CpuEstimate`` times the blocks of a run; the first block after learning starts
+(the first with gradient updates, so at the full per-iteration cost) gives the
+estimate, once, with a pointer to the quicker presets.
+"""
+
+from __future__ import annotations
+
+import time
+
+from jaxogn.config import TrainConfig
+from jaxogn.training.trainer import first_update
+
+
+def format_duration(seconds: float) -> str:
+    """'45 s', '12 min', '9.2 h'."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+class CpuEstimate:
+    """Per-block timer of a run on ``platform``; ``block_done`` returns the estimate
+    line once (a paper-preset run on a CPU only), else None.
+
+    Args:
+        config: the run.  platform: the devices' platform ('cpu', 'gpu', ...).
+        block_iterations: env iterations per compiled block.
+        iteration: the first iteration of this call (after a resume, past 0).
+    """
+
+    def __init__(self, config: TrainConfig, platform: str, block_iterations: int, iteration: int):
+        self.config = config
+        self.block = block_iterations
+        self.iteration = iteration
+        self.active = platform == "cpu" and config.preset == "paper"
+        self.t_last = time.perf_counter()
+
+    def chunk_started(self) -> None:
+        """Restart the timer (the host work between chunks is not a block's time)."""
+        self.t_last = time.perf_counter()
+
+    def block_done(self) -> str | None:
+        now = time.perf_counter()
+        seconds, self.t_last = now - self.t_last, now
+        start, self.iteration = self.iteration, self.iteration + self.block
+        if not self.active or start < first_update(self.config):
+            return None
+        self.active = False
+        total = self.config.total_steps // self.config.num_envs
+        per_iteration = seconds / self.block
+        return (
+            f"on this CPU the paper preset takes about "
+            f"{format_duration(per_iteration * total)} of training "
+            f"({format_duration(per_iteration * (total - self.iteration))} left; "
+            f"{self.block} iterations took {seconds:.2f} s); for a quicker look use "
+            f"--preset fast, or --preset smoke (seconds)"
+        )
