@@ -10,12 +10,16 @@ def add_export_parser(subparsers) -> None:
     from jaxogn.export import FORMATS
 
     p = subparsers.add_parser(
-        "export", help="write one seed's evaluation policy as ONNX or NumPy .npz"
+        "export",
+        help="write one seed's evaluation policy as ONNX or NumPy .npz",
+        description="Write one seed's deterministic evaluation policy as ONNX or NumPy .npz.",
     )
     p.add_argument("checkpoint", help="run directory (latest checkpoint) or RUN/checkpoints/N")
     p.add_argument("--format", choices=FORMATS, required=True, help="onnx or npz")
     p.add_argument("--out", required=True, help="file to write")
-    p.add_argument("--seed", type=nonneg_int, default=0, help="which seed of the run (0-based)")
+    p.add_argument(
+        "--seed", type=nonneg_int, default=0, help="which seed of the run, 0-based (default 0)"
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
     p.set_defaults(func=cmd_export)
 

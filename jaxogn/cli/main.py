@@ -263,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, UsageError, RunDirError, FileNotFoundError) as e:
         print(f"jaxogn {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # outside the train loop, or a second Ctrl-C
+        print(f"jaxogn {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

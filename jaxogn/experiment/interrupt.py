@@ -1,14 +1,15 @@
 """Ctrl-C for the host loop: a flag set by SIGINT, and waits that notice it.
 
-From ``catch_interrupts()`` until the call of the function it returns, SIGINT only
-sets a flag (a second one raises ``KeyboardInterrupt`` at once). The loop waits for
-compilation, blocks and evaluations with ``wait_for`` / ``wait_ready``, which poll the
-work and raise ``Interrupted`` within ``POLL_S`` of the signal; host work between the
-waits (metrics lines, evaluation files, checkpoint saves) is never cut in half.
+While a function decorated ``interruptible`` runs, SIGINT only sets a flag (a second
+one raises ``KeyboardInterrupt`` at once). The loop waits for compilation, blocks and
+evaluations with ``wait_for`` / ``wait_ready``, which poll the work and raise
+``Interrupted`` within ``POLL_S`` of the signal; host work between the waits (metrics
+lines, evaluation files, checkpoint saves) is never cut in half.
 """
 
 from __future__ import annotations
 
+import functools
 import signal
 import threading
 import time
@@ -40,24 +41,29 @@ class _Flag:
 _FLAG = _Flag()
 
 
-def catch_interrupts() -> Callable[[], None]:
-    """Make SIGINT set the flag (main thread only; elsewhere a no-op); returns the
-    function that restores the previous handler."""
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
+def interruptible(fn: Callable) -> Callable:
+    """``fn`` with SIGINT setting the flag while it runs (in the main thread; elsewhere,
+    or nested, ``fn`` as it is)."""
 
-    def handler(signum, frame):
-        _FLAG.set = True
-        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second one: at once
-
-    previous = signal.signal(signal.SIGINT, handler)
-    _FLAG.set = False
-
-    def restore() -> None:
-        signal.signal(signal.SIGINT, previous)
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        main = threading.current_thread() is threading.main_thread()
+        if not main or signal.getsignal(signal.SIGINT) is _handler:
+            return fn(*args, **kwargs)
+        previous = signal.signal(signal.SIGINT, _handler)
         _FLAG.set = False
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            _FLAG.set = False
 
-    return restore
+    return wrapper
+
+
+def _handler(signum, frame):
+    _FLAG.set = True
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # a second one: at once
 
 
 def check() -> None:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import json
 import shutil
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -223,6 +224,19 @@ class SweepDir:
         return path
 
 
+def _ignore_closed_loop_reports() -> None:
+    """After a failed restore, tensorstore's other reads still finish and report to the
+    asyncio loop orbax has closed; drop those reports (unraisable RuntimeErrors)."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable):
+        error = unraisable.exc_value
+        if not (isinstance(error, RuntimeError) and "Event loop is closed" in str(error)):
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+
+
 def read_sweep(path: Path) -> dict:
     """A sweep.json: {'config': TrainConfig, 'sweep': {name: values}, 'points': labels}."""
     spec = json.loads((Path(path) / SWEEP_FILE).read_text())
@@ -279,6 +293,7 @@ class Checkpoints:
         try:
             yield
         except Exception as e:  # noqa: BLE001 - orbax and tensorstore raise many kinds
+            _ignore_closed_loop_reports()
             reason = " ".join(str(e).split())[:160] or type(e).__name__
             raise RunDirError(
                 f"{self.path / str(chunk)}: checkpoint unreadable, truncated or incomplete "

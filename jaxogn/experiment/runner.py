@@ -100,6 +100,7 @@ def restore_state(trainer: Trainer, checkpoints: Checkpoints, chunk: int, runs=N
     return trainer.take_runs(checkpoints.restore(chunk, trainer.abstract_state(saved)), runs)
 
 
+@interrupt.interruptible
 def run(
     config: TrainConfig,
     out_dir,
@@ -172,7 +173,6 @@ def run(
             on_record(record)
 
     chunk = start + 1
-    restore_sigint = interrupt.catch_interrupts()
     try:
         t0 = time.perf_counter()
         say(f"[{config.method}] compiling...")
@@ -249,7 +249,6 @@ def run(
     except Interrupted:
         raise Interrupted(saved, chunk, config.num_chunks) from None
     finally:
-        restore_sigint()
         if bar is not None:
             bar.close()
         for out in outputs:
