@@ -146,22 +146,8 @@ def run(
     else:
         root = SweepDir(out_dir, config, sweep, trainer.points, resume, force, writer)
         outputs, checkpoints = root.runs, root.checkpoints
-    state = trainer.init()
-    start = 0
-    if resume:
-        latest = checkpoints.latest()
-        if latest is not None:
-            state = restore_state(trainer, checkpoints, latest)
-            start = latest
-        for out in outputs:
-            out.truncate_after(start)
-    end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
-    layout = distributed.describe(trainer.mesh, trainer.num_runs, trainer.padded_runs)
     say = tqdm.write if writer else lambda line: None
     say(f"run directory: {out_dir}")
-    say(f"[{config.method}] {layout}")
-    bar = None
-    saved = start or None  # the last chunk with a checkpoint
     records = []
 
     def emit(point: int, record):
@@ -172,8 +158,21 @@ def run(
         if on_record is not None:
             on_record(record)
 
-    chunk = start + 1
+    bar, saved, chunk = None, None, 0  # saved: the last chunk with a checkpoint
     try:
+        state = interrupt.wait_for(trainer.init)
+        start = 0
+        if resume:
+            latest = checkpoints.latest()
+            if latest is not None:
+                state = restore_state(trainer, checkpoints, latest)
+                saved = start = latest
+            for out in outputs:
+                out.truncate_after(start)
+        end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
+        layout = distributed.describe(trainer.mesh, trainer.num_runs, trainer.padded_runs)
+        say(f"[{config.method}] {layout}")
+        chunk = start + 1
         t0 = time.perf_counter()
         say(f"[{config.method}] compiling...")
         run_block, evaluate = interrupt.wait_for(
