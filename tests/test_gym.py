@@ -178,3 +178,25 @@ def test_vector_env_same_step_auto_reset(vector, build):
     obs2, *_ = vector.step(np.zeros((2, 4), np.float32))
     assert int(vector.state.env.steps[0]) == 1 and int(vector.state.env.steps[1]) == 2
     assert np.all(np.isfinite(obs2))
+
+
+# ---- gymnasium ids ---------------------------------------------------------------------------
+@pytest.mark.filterwarnings("ignore:.*render modes.*")
+@pytest.mark.parametrize(
+    "env_id,observation", [("jaxogn/OGN-v0", "ts"), ("jaxogn/OGN-TC-v0", "tc")]
+)
+def test_gym_make_registered_ids(env_id, observation):
+    import jaxogn  # noqa: F401 - registers the ids
+    from jaxogn.envs.registration import MAX_EPISODE_STEPS
+
+    made = gym.make(env_id)
+    assert made.spec.id == env_id and made.spec.max_episode_steps == MAX_EPISODE_STEPS
+    assert made.unwrapped.params.observation == observation
+    check_env(made.unwrapped)
+    obs, _ = made.reset(seed=0)
+    assert made.observation_space.contains(obs)
+    params = made.unwrapped.params
+    shortest_step = params.k_min * params.control_period
+    assert round(params.task.episode_time / shortest_step) == MAX_EPISODE_STEPS
+    vector = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    assert vector.num_envs == 2 and vector.single_observation_space == made.observation_space
