@@ -155,7 +155,7 @@ def test_report_links_resolve_and_embed_every_figure(built):
     assert not any(link.startswith("/") for link in links)
     embedded = set(re.findall(r"!\[[^\]]*\]\((figures/[^)]+)\)", text))
     assert embedded == {f"figures/{p.name}" for p in (out / "figures").glob("*.png")}
-    assert "divided by 8.000, the maximum reached by TD3" in text
+    assert "divided by 8.000, the maximum of R over TD3 at any checkpoint" in text
     assert "learning params" in text
 
 
@@ -263,7 +263,7 @@ def test_main_without_td3_falls_back_and_names_pairs(tmp_path, capsys):
     )
     assert status == 0
     text = (out / "report.md").read_text()
-    assert "No TD3 run is present" in text
+    assert "the maximum of R over all runs (no TD3 run is present)" in text
     _, rows = read_csv(out / "tables" / "improvement.csv")
     assert [tuple(r[:2]) for r in rows] == [("SAC-AmelPredDet", "SAC")]
     grid = target_grid()
@@ -312,3 +312,31 @@ def test_duplicate_methods_and_broken_files_are_rejected(tmp_path):
     (a / "eval" / f"step_{STEPS[0]:07d}.npz").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="readable"):
         report_runs.load_run(a)
+
+
+@pytest.mark.parametrize("reference", ["TD3", "DQN"])
+@pytest.mark.parametrize("shift", [0.0, -10.0])
+def test_score_definition_says_what_normalise_did(reference, shift):
+    """The report's sentence gives the numbers that turn mean returns into scores."""
+    from jaxogn.analysis import stats
+    from jaxogn.analysis.sections import score_definition
+
+    rng = np.random.default_rng(0)
+    returns = {"TD3": rng.uniform(0, 6, (3, 24)) + shift, "SAC": rng.uniform(0, 6, (3, 24)) + shift}
+    norm = stats.normalise(returns, reference)
+    text = score_definition(norm, reference)
+    numbers = [float(x) for x in re.findall(r"-?\d+\.\d{3}", text)]
+    if shift == 0.0:
+        assert "divided by" in text and "min-max" not in text
+        top = numbers[0]
+        expected = {m: r / top for m, r in returns.items()}
+    else:
+        assert "min-max scaled" in text and "divided by" not in text.split(":")[1]
+        low, top = numbers[0], numbers[1]
+        expected = {m: (r - low) / (top - low) for m, r in returns.items()}
+        assert low == pytest.approx(min(r.min() for r in returns.values()), abs=1e-3)
+    pool = [returns[reference]] if reference in returns else list(returns.values())
+    assert top == pytest.approx(max(r.max() for r in pool), abs=1e-3)
+    assert ("all runs (no" in text) == (reference not in returns)
+    for m in returns:
+        np.testing.assert_allclose(norm.scores[m], expected[m], atol=1e-3)

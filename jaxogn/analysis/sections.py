@@ -59,27 +59,29 @@ def check_choices(runs, pairs, reps, trajectory_method, trajectory_seed) -> None
         )
 
 
+def score_definition(norm: stats.Normalisation, normaliser: str) -> str:
+    """What ``stats.normalise`` did, in words: the division by the reference's (or all
+    runs') maximum, or the min-max scaling it falls back to."""
+    r = "R, the per (seed, target, checkpoint) mean return over the trials"
+    if norm.reference is None:
+        source = f"all runs (no {normaliser} run is present)"
+    else:
+        source = f"{norm.reference} at any checkpoint"
+    if norm.offset == 0.0:
+        return f"Scores: {r}, divided by {norm.normaliser:.3f}, the maximum of R over {source}."
+    return (
+        f"Scores: {r}, min-max scaled, (R - {norm.offset:.3f}) / ({norm.normaliser:.3f} - "
+        f"{norm.offset:.3f}), with {norm.normaliser:.3f} the maximum of R over {source} and "
+        f"{norm.offset:.3f} the minimum of R over all runs: that maximum is not positive, "
+        "so dividing by it (the paper's normalisation) would flip the order."
+    )
+
+
 def scores_section(ctx: Context, norm: stats.Normalisation, normaliser: str) -> None:
     tasks = next(iter(ctx.runs.values())).mean_returns.shape[1]
-    if norm.reference is None:
-        ctx.md.text(
-            f"**No {normaliser} run is present:** scores are normalised by the maximum "
-            f"per-(seed, target) mean return over *all* runs, {norm.normaliser:.3f}."
-        )
-    elif norm.offset == 0.0:
-        ctx.md.text(
-            f"Scores: per (seed, target) mean return over the trials, divided by "
-            f"{norm.normaliser:.3f}, the maximum reached by {norm.reference} at any "
-            f"checkpoint. Runs are seeds, tasks are the {tasks} targets."
-        )
-    else:
-        ctx.md.text(
-            f"Scores: the maximum mean return of {norm.reference} ({norm.normaliser:.3f}) "
-            f"is not positive, so dividing by it (the paper's normalisation) would flip "
-            f"the order; scores are min-max scaled instead, (R - {norm.offset:.3f}) / "
-            f"({norm.normaliser:.3f} - {norm.offset:.3f}), with {norm.offset:.3f} the "
-            f"minimum over all runs. Runs are seeds, tasks are the {tasks} targets."
-        )
+    ctx.md.text(
+        f"{score_definition(norm, normaliser)} Runs are seeds, tasks are the {tasks} targets."
+    )
     rows = []
     for m, r in ctx.runs.items():
         by_step = np.moveaxis(r.mean_returns, -1, 0)  # (C, S, 24), rows step-major
@@ -394,7 +396,8 @@ def _trajectories(run: Run, targets, seed: int, out_dir: Path) -> list[tuple[str
         where = "({:.2f}, {:.2f}, {:.2f}) m".format(*grid[k])
         title = (
             f"{run.method}, seed {seed}, step {step:,}: target {k} {where}, "
-            f"SR {100 * success.mean():.0f} % of {success.size} trials"
+            f"SR {100 * success.mean():.0f} % of {success.size} "
+            f"trial{'' if success.size == 1 else 's'}"
         )
         file = f"figures/trajectories_target{k:02d}.png"
         trajectories_figure(
