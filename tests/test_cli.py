@@ -107,6 +107,7 @@ def test_corrupt_config_json(finished_run, tmp_path, capsys, command):
     assert "--force" in line
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 @pytest.mark.parametrize("part", ["data", "_METADATA"])
 def test_truncated_checkpoint(finished_run, tmp_path, capsys, part):
     run = _copy(finished_run, tmp_path)
