@@ -178,3 +178,23 @@ def test_cli_renders_an_evaluation_episode(tmp_path, monkeypatch):
     # The start and 3 samples 0.1 s apart at 10 fps: one frame per sample.
     frames = _frames(out)
     assert len(frames) == 4 and frames[0].shape == (32, 48, 3)
+
+
+def test_default_view_shows_the_body_and_the_target(tmp_path, monkeypatch):
+    """The default (chase) camera at the default size: the vehicle's green frame and the
+    orange target barrel both cover pixels, the vehicle a sizeable patch."""
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    try:
+        render.gl_context(16, 16).free()
+    except render.GLUnavailableError as err:
+        pytest.skip(str(err))
+    for position, target in (
+        ([-0.8, -0.6, 1.0], [0.9, 0.7, 0.5]),
+        ([0.5, 0.0, 1.6], [-0.9, 0.0, 1.0]),
+    ):
+        out = render.render_trajectory(np.array([position]), [0.0], target, tmp_path / "v")
+        frame = np.asarray(Image.open(out / "frame_00000.png").convert("RGB"), np.int32)
+        r, g, b = frame[..., 0], frame[..., 1], frame[..., 2]
+        body = (g > 150) & (r < 90) & (b < 120)
+        barrel = (r > 200) & (g > 70) & (g < 160) & (b < 60)
+        assert body.sum() > 50 and barrel.sum() > 5, (body.sum(), barrel.sum())

@@ -4,8 +4,9 @@
 
 The scene is the vehicle model of ``mjx_backend.crazyflie_mjcf`` plus a floor, the
 flight-area box, the target barrel with its risk sphere, lights and two cameras
-(``overview``: fixed, the whole arena; ``chase``: follows the vehicle). The path
-flown so far is drawn as a trail of small spheres.
+(``overview``: fixed, the whole arena; ``chase``: behind the vehicle and looking past it
+at the target, so both stay in view). The path flown so far is drawn as a trail of
+small spheres.
 
 Rendering is offscreen on the CPU ``mujoco`` renderer. ``MUJOCO_GL`` picks the GL
 backend (``egl``, ``osmesa``, or ``glfw`` with a display); unset, EGL is tried, then
@@ -44,6 +45,11 @@ DEFAULT_STEP_DT = 6 * 0.032
 _TRAIL_RADIUS = 0.008
 _TRAIL_RGBA = np.array([0.1, 0.4, 0.9, 0.8], np.float32)
 _MIN_SIZE = 16
+_BODY_RGBA = np.array([0.1, 0.85, 0.25, 1.0])
+#: Chase view: elevation (deg, looking down), and the camera's distance behind the
+#: vehicle, m: ``_CHASE_NEAR`` plus ``_CHASE_SPAN`` of the vehicle-target distance.
+_CHASE_ELEVATION = -22.0
+_CHASE_NEAR, _CHASE_SPAN = 0.35, 0.3
 
 
 class GLUnavailableError(RuntimeError):
@@ -209,13 +215,7 @@ def scene_model(
     )
     eye = centre + np.array([1.9, -3.0, 1.4]) * np.r_[(high - low)[:2] / 2.3, 1.0]
     world.add_camera(name="overview", pos=eye, quat=_look_at(eye, centre - [0, 0, 0.2]))
-    chase = np.array([-0.45, -0.25, 0.25])
-    spec.body("crazyflie").add_camera(
-        name="chase",
-        pos=chase,
-        quat=_look_at(chase, np.zeros(3)),
-        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
-    )
+    spec.geom("frame").rgba = _BODY_RGBA  # a bright body against floor and sky
     model = spec.compile()
     model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
     model.vis.global_.offheight = max(height, model.vis.global_.offheight)
@@ -249,6 +249,17 @@ def gl_context(width: int, height: int):
     )
 
 
+def _chase(cam: mujoco.MjvCamera, vehicle: np.ndarray, target: np.ndarray) -> None:
+    """Point the free camera ``cam`` from behind ``vehicle`` (3,) m, along the line to
+    ``target`` (3,) m, at their midpoint: the vehicle near, the target beyond it."""
+    offset = target - vehicle
+    gap = float(np.linalg.norm(offset))
+    cam.lookat[:] = vehicle + offset / 2
+    cam.azimuth = np.degrees(np.arctan2(offset[1], offset[0])) if gap > 1e-6 else 0.0
+    cam.elevation = _CHASE_ELEVATION
+    cam.distance = gap / 2 + _CHASE_NEAR + _CHASE_SPAN * gap
+
+
 def _add_trail(scene: mujoco.MjvScene, points: np.ndarray) -> None:
     """Append spheres at ``points`` (N, 3) to ``scene`` while it has room."""
     for point in points[-(scene.maxgeom - scene.ngeom) :]:
@@ -278,9 +289,13 @@ def render_frames(
     Needs a current GL context (``gl_context``) while the frames are drawn."""
     data = mujoco.MjData(model)
     data.mocap_pos[0] = np.asarray(target, np.float64)
+    target = np.asarray(target, np.float64)
     cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-    cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if camera == "chase":
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    else:
+        cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
     option = mujoco.MjvOption()
     scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 2000)
     rect = mujoco.MjrRect(0, 0, width, height)
@@ -290,6 +305,8 @@ def render_frames(
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, render_context)
         for i in range(positions.shape[0]):
             data.qpos[:3], data.qpos[3:7] = positions[i], quats[i]
+            if camera == "chase":
+                _chase(cam, positions[i], target)
             mujoco.mj_forward(model, data)
             mujoco.mjv_updateScene(
                 model, data, option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, scene
@@ -369,7 +386,7 @@ def render_trajectory(
     width: int = 480,
     height: int = 360,
     dt=None,
-    camera: str = "overview",
+    camera: str = "chase",
     task: TaskParams | None = None,
     vehicle: VehicleParams | None = None,
 ) -> Path:
