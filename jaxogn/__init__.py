@@ -17,6 +17,13 @@ room may import):
 - ``jaxogn.experiment``: run directories, the runner, the paper's grid.
 - ``jaxogn.export``: policies for deployment.
 - ``jaxogn.methods``, ``jaxogn.config``: names and configuration.
+
+Importing the package registers the gymnasium ids ``jaxogn/OGN-v0`` and
+``jaxogn/OGN-TC-v0`` (``jaxogn.envs.registration``).
 """
 
+from jaxogn.envs.registration import register as _register_gymnasium_ids
+
 __version__ = "0.2.0"
+
+_register_gymnasium_ids()
