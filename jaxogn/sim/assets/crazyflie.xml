@@ -1,5 +1,5 @@
 <mujoco model="crazyflie">
-  <!-- Written by jaxogn.mjx_backend.crazyflie_mjcf from VehicleParams. -->
+  <!-- Written by jaxogn.sim.mjx_backend.crazyflie_mjcf from VehicleParams. -->
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="Euler" jacobian="sparse" gravity="0 0 -9.81" density="0" viscosity="0">
     <flag contact="disable" constraint="disable" spring="disable" damper="disable" eulerdamp="disable"/>
