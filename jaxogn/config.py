@@ -306,9 +306,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         "policy_delay": a.policy_delay,
         "lr": a.lr,
     }
-    for name, value in positive.items():
-        if not value > 0:
-            raise ConfigError(f"{name} must be > 0, got {value}")
+    _require_positive(positive)
     if not a.hidden or min(a.hidden) <= 0:
         raise ConfigError(f"hidden sizes must be positive, got {a.hidden}")
     for name, value in {"gamma": a.gamma, "tau": a.tau}.items():
@@ -341,6 +339,13 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     return cfg
 
 
+def _require_positive(values: dict) -> None:
+    """``ConfigError`` naming the first of ``values`` (name -> number) that is not > 0."""
+    for name, value in values.items():
+        if not value > 0:
+            raise ConfigError(f"{name} must be > 0, got {value}")
+
+
 def check_repr_config(r: ReprConfig) -> ReprConfig:
     """Check the representation settings (``ConfigError``, one line); used by
     ``validate`` and by ``make_representation`` for configs built by hand."""
@@ -352,9 +357,7 @@ def check_repr_config(r: ReprConfig) -> ReprConfig:
         "temperature": r.temperature,
         "min_std": r.min_std,
     }
-    for name, value in positive.items():
-        if not value > 0:
-            raise ConfigError(f"{name} must be > 0, got {value}")
+    _require_positive(positive)
     if not 0 < r.tau <= 1:
         raise ConfigError(f"repr tau must be in (0, 1], got {r.tau}")
     if r.coef < 0:

@@ -160,12 +160,7 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
         help="chunks between checkpoints (default 1: Ctrl-C loses at most the chunk "
         "in progress; the last chunk always saves)",
     )
-    p.add_argument(
-        "--devices",
-        type=positive_int,
-        default=None,
-        help="devices to shard the seeds over (default: all visible)",
-    )
+    add_devices_flag(p)
     p.add_argument(
         "--resume", action="store_true", help="continue an existing run from its last checkpoint"
     )
@@ -214,4 +209,14 @@ def config_from_args(args, algo: str, repr_kind: str, observation: str):
         observation=observation,
         backend=args.backend,
         **run,
+    )
+
+
+def add_devices_flag(p: argparse.ArgumentParser) -> None:
+    """``--devices N``: shard the runs over the first N devices."""
+    p.add_argument(
+        "--devices",
+        type=positive_int,
+        default=None,
+        help="devices to shard the seeds over (default: all visible)",
     )

@@ -9,6 +9,7 @@ from pathlib import Path
 from jaxogn.analysis.report import ReportError
 from jaxogn.cli.flags import (
     EXIT_USAGE,
+    add_devices_flag,
     add_run_flags,
     eval_chunks_help,
     parse_eval_chunks,
@@ -38,9 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--reps", type=int, default=2000, help="bootstrap replications (default %(default)s)"
     )
-    p.add_argument(
-        "--devices", type=int, default=None, help="devices to use (default: all visible)"
-    )
+    add_devices_flag(p)
     p.add_argument("--no-report", action="store_true", help="train and evaluate only")
     p.add_argument("--resume", action="store_true", help="continue an existing grid")
     p.add_argument("--force", action="store_true", help="overwrite an existing grid")

@@ -29,6 +29,7 @@ from jaxogn.cli.flags import (
     EXIT_USAGE,
     UsageError,
     add_config_flags,
+    add_devices_flag,
     config_from_args,
     positive_int,
 )
@@ -180,12 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="episodes per target and seed (default: the run's eval_trials)",
     )
-    p.add_argument(
-        "--devices",
-        type=positive_int,
-        default=None,
-        help="devices to shard the seeds over (default: all visible)",
-    )
+    add_devices_flag(p)
     p.add_argument(
         "--out", default=None, help="write the per-episode arrays to this .npz (default: none)"
     )
