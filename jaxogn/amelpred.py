@@ -45,7 +45,7 @@ class AmelPredDet(LatentRepresentation):
             "projection": (Projection(c.hidden_dim, c.latent_dim), c.latent_dim),
         }
 
-    def _forward(self, online, target, obs, action, next_obs, key):
+    def _forward(self, online, target, obs, action, next_obs, key, hparams=None):
         z = self._embed(online, obs, None)
         h = self._apply("transition", online, jnp.concatenate([z, action], -1))
         z_hat = self._apply("projection", online, h)
@@ -65,33 +65,47 @@ class AmelPredSto(LatentRepresentation):
     def _modules(self):
         c = self.config
         return {
-            "encoder": (StoEncoder(c.hidden_dim, c.latent_dim, c.min_std), self.obs_dim),
+            "encoder": (StoEncoder(c.hidden_dim, c.latent_dim), self.obs_dim),
             "transition": (
                 Transition(c.hidden_dim, c.latent_dim),
                 c.latent_dim + self.action_dim,
             ),
-            "projection": (GaussianHead(c.latent_dim, c.min_std), c.latent_dim),
+            "projection": (GaussianHead(c.latent_dim), c.latent_dim),
         }
 
-    @property
-    def samples_targets(self) -> bool:
-        return self.config.target_sample
+    def _knobs(self, hparams: dict | None) -> tuple:
+        """(min_std, target_sample weight in {0, 1}): the run's ``repr_min_std`` and
+        ``repr_target_sample`` (traced in a sweep), else the config's."""
+        if hparams is None:
+            return self.config.min_std, float(self.config.target_sample)
+        return hparams["repr_min_std"], hparams["repr_target_sample"]
 
-    def _distribution(self, params, obs):
-        return self._apply("encoder", params, obs)
+    def _distribution(self, params, obs, hparams=None, name="encoder"):
+        """(mu, sigma) of module ``name`` (the encoder, or the projection) at ``obs``."""
+        mu, scale = self._apply(name, params, obs)
+        return mu, scale + self._knobs(hparams)[0]
 
-    def _embed(self, params, obs, key):
-        mu, sigma = self._distribution(params, obs)
+    def _embed(self, params, obs, key, hparams=None):
+        mu, sigma = self._distribution(params, obs, hparams)
         return jnp.tanh(mu if key is None else gaussian_sample(mu, sigma, key))
 
-    def _forward(self, online, target, obs, action, next_obs, key):
+    def target_features(self, online, target, obs, key=None, hparams=None):
+        """tanh(mu + w sigma eps) of the target encoder, no gradient: w = 1 (a sample,
+        sb3-srl's ``target_forward_z`` default) or 0 (tanh(mu), exactly) from
+        ``target_sample``; deterministic without a key."""
+        mu, sigma = self._distribution(target, self._check_obs(obs, "obs"), hparams)
+        if key is not None:
+            mu = gaussian_sample(mu, self._knobs(hparams)[1] * sigma, key)
+        return jax.lax.stop_gradient(jnp.tanh(mu))
+
+    def _forward(self, online, target, obs, action, next_obs, key, hparams=None):
         if key is None:
             raise ValueError("amelpred-sto's forward samples the encoder: pass a PRNG key")
-        mu, sigma = self._distribution(online, obs)
+        mu, sigma = self._distribution(online, obs, hparams)
         u = gaussian_sample(mu, sigma, key)
         h = self._apply("transition", online, jnp.concatenate([u, action], -1))
-        mu_hat, sigma_hat = self._apply("projection", online, h)
-        mu_next, sigma_next = jax.lax.stop_gradient(self._distribution(target, next_obs))
+        mu_hat, sigma_hat = self._distribution(online, h, hparams, "projection")
+        mu_next, sigma_next = jax.lax.stop_gradient(self._distribution(target, next_obs, hparams))
         loss = jnp.mean(diagonal_gaussian_kl(mu_next, sigma_next, mu_hat, sigma_hat))
         metrics = {"repr_sigma": jnp.mean(sigma), "repr_sigma_min": jnp.min(sigma), "repr_kl": loss}
         return jnp.tanh(u), loss, metrics

@@ -27,7 +27,9 @@ PRESET_HELP = {
 #: Per-run hyperparameters: name -> (config section, field). ``lr`` is the actor's,
 #: critic's and SAC temperature's Adam rate, ``repr_lr`` the representation's; ``tau``
 #: the actor/critic target rate, ``repr_tau`` the target encoder's; ``repr_coef`` the
-#: representation loss weight; ``gamma`` the discount. They are leaves of each run's
+#: representation loss weight; ``gamma`` the discount; ``repr_min_std`` AmelPredSto's
+#: sigma floor and ``repr_target_sample`` (1 or 0, ``BOOLEAN_HPARAMS``) whether its
+#: target features are a sample. They are leaves of each run's
 #: ``AgentState.hparams`` (not program constants), so a sweep shares one program.
 HPARAMS = {
     "lr": ("agent", "lr"),
@@ -36,7 +38,10 @@ HPARAMS = {
     "repr_tau": ("repr", "tau"),
     "repr_coef": ("repr", "coef"),
     "gamma": ("agent", "gamma"),
+    "repr_min_std": ("repr", "min_std"),
+    "repr_target_sample": ("repr", "target_sample"),
 }
+BOOLEAN_HPARAMS = ("repr_target_sample",)
 
 
 class ConfigError(ValueError):
@@ -246,7 +251,7 @@ def _preset_fields(preset: str, algo: str) -> tuple[dict, dict, dict]:
 def hparams_of(agent: AgentConfig, representation: ReprConfig) -> dict[str, float]:
     """The ``HPARAMS`` values of a config."""
     sections = {"agent": agent, "repr": representation}
-    return {name: getattr(sections[s], f) for name, (s, f) in HPARAMS.items()}
+    return {name: float(getattr(sections[s], f)) for name, (s, f) in HPARAMS.items()}
 
 
 def make_config(
@@ -362,6 +367,8 @@ def check_repr_config(r: ReprConfig) -> ReprConfig:
         raise ConfigError(f"repr tau must be in (0, 1], got {r.tau}")
     if r.coef < 0:
         raise ConfigError(f"representation loss weight (coef) must be >= 0, got {r.coef}")
+    if not isinstance(r.target_sample, bool):
+        raise ConfigError(f"target_sample must be true or false, got {r.target_sample!r}")
     return r
 
 

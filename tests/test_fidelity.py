@@ -119,6 +119,33 @@ def test_sto_mean_targets_are_an_option():
         np.testing.assert_array_equal(z, jnp.tanh(mu))
 
 
+def test_sto_knobs_from_the_run_hparams_equal_the_config_they_stand_for():
+    """A sweep traces min_std and target_sample as run hparams: the hparams path must
+    give what a run configured with those values gives, and sigma keeps its floor."""
+    base = make_representation(_small("amelpred-sto"), OBS, 4, False)
+    params = base.init(jax.random.PRNGKey(0))
+    obs = jax.random.uniform(jax.random.PRNGKey(1), (5, OBS), minval=-1, maxval=1)
+    key = jax.random.PRNGKey(3)
+    for min_std, sample in [(0.25, True), (0.25, False), (1e-5, False)]:
+        hp = {"repr_min_std": jnp.float32(min_std), "repr_target_sample": jnp.float32(sample)}
+        alone = make_representation(
+            _small("amelpred-sto", min_std=min_std, target_sample=sample), OBS, 4, False
+        )
+        _, sigma = alone._distribution(params.target, obs)
+        assert float(jnp.min(sigma)) >= np.float32(min_std)
+        np.testing.assert_allclose(
+            base.target_features(params.online, params.target, obs, key, hp),
+            alone.target_features(params.online, params.target, obs, key),
+            rtol=1e-6,
+            atol=1e-7,
+        )
+    # the floor shifts sigma by exactly the difference of the two floors
+    hp = {"repr_min_std": jnp.float32(0.25), "repr_target_sample": jnp.float32(1)}
+    low = base._distribution(params.target, obs)[1]
+    high = base._distribution(params.target, obs, hp)[1]
+    np.testing.assert_allclose(high - low, 0.25 - 1e-5, rtol=1e-5)
+
+
 def test_sto_update_logs_the_diagnostics():
     cfg = dataclasses.replace(AgentConfig.defaults("td3", True), hidden=(16,), batch_size=BATCH)
     agent = make_agent(cfg, _small("amelpred-sto"), OBS, 4, 1)

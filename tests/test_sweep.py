@@ -35,7 +35,20 @@ def test_parse_sweep():
         "tau": [0.005],
         "repr_coef": [0.0, 2.0],
     }
-    assert SWEEPABLE == ("lr", "repr_lr", "tau", "repr_tau", "repr_coef", "gamma")
+    assert parse_sweep("repr_target_sample=1,0 repr_min_std=1e-5,0.1") == {
+        "repr_target_sample": [1.0, 0.0],
+        "repr_min_std": [1e-5, 0.1],
+    }
+    assert SWEEPABLE == (
+        "lr",
+        "repr_lr",
+        "tau",
+        "repr_tau",
+        "repr_coef",
+        "gamma",
+        "repr_min_std",
+        "repr_target_sample",
+    )
 
 
 @pytest.mark.parametrize(
@@ -49,6 +62,7 @@ def test_parse_sweep():
         ("lr=1e-4;lr=1e-3", "sweep names 'lr' twice"),
         ("lr=1e-4,1e-4", "sweep lr lists a value twice"),
         ("tau=nan", "sweep tau: values must be finite numbers"),
+        ("repr_target_sample=1,0.5", "sweep repr_target_sample: values must be 0 or 1"),
     ],
 )
 def test_parse_sweep_errors_are_one_line(text, reason):

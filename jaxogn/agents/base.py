@@ -144,7 +144,7 @@ class Agent:
         ``explore=False`` gives the deterministic evaluation policy.
         """
         k_enc, k_act = jax.random.split(key)
-        z = self.repr.encode(state.params["repr"], obs, k_enc if explore else None)
+        z = self.repr.encode(state.params["repr"], obs, k_enc if explore else None, state.hparams)
         return self.algo.act(state.params, z, k_act, progress, explore)
 
     def update(self, state: AgentState, batch: dict, key, update_index, actor_due=None):
@@ -160,13 +160,13 @@ class Agent:
         params, target, opt_state, hp = state.params, state.target, state.opt_state, state.hparams
         txs = self._optimisers(hp)
         z_next = self.repr.target_features(
-            params["repr"], target["repr"], batch["next_obs"], jax.random.fold_in(k_target, 1)
+            params["repr"], target["repr"], batch["next_obs"], jax.random.fold_in(k_target, 1), hp
         )
         y = self.algo.td_target(params, target, z_next, batch, k_target, hp["gamma"])
 
         def losses(critic, online):
             z, r_loss, r_metrics = self.repr.forward(
-                online, target["repr"], batch["obs"], batch["action"], batch["next_obs"], k_repr
+                online, target["repr"], batch["obs"], batch["action"], batch["next_obs"], k_repr, hp
             )
             q_loss, q_metrics = self.algo.critic_loss(critic, z, batch["action"], y)
             r_metrics = {
@@ -232,7 +232,11 @@ class Agent:
     def _actor_step(self, state: AgentState, batch, key, update_index, due):
         """Actor (+ SAC's temperature) step and the soft target updates, on schedule."""
         z = self.repr.actor_features(
-            state.params["repr"], state.target["repr"], batch["obs"], jax.random.fold_in(key, 1)
+            state.params["repr"],
+            state.target["repr"],
+            batch["obs"],
+            jax.random.fold_in(key, 1),
+            state.hparams,
         )
         txs = self._optimisers(state.hparams)
 

@@ -81,12 +81,14 @@ class Representation:
         """Online modules by name, each with its input size."""
         return {}
 
-    def _embed(self, params: dict, obs: jnp.ndarray, key: jax.Array | None) -> jnp.ndarray:
+    def _embed(
+        self, params: dict, obs: jnp.ndarray, key: jax.Array | None, hparams: dict | None = None
+    ) -> jnp.ndarray:
         """Encoder features of obs (..., n) -> (..., latent) from a params dict
         (online or target) holding ``encoder``; key None = deterministic."""
         return obs
 
-    def _forward(self, online, target, obs, action, next_obs, key):
+    def _forward(self, online, target, obs, action, next_obs, key, hparams=None):
         """(z, loss, extra metrics) from validated (B, n) obs and (B, |A|) float actions."""
         return obs, jnp.zeros((), obs.dtype), {}
 
@@ -107,10 +109,20 @@ class Representation:
         target = {name: jax.tree.map(jnp.copy, online[name]) for name in self._target_names}
         return ReprParams(online=online, target=target)
 
-    def encode(self, online: dict, obs: jnp.ndarray, key: jax.Array | None = None) -> jnp.ndarray:
+    def encode(
+        self,
+        online: dict,
+        obs: jnp.ndarray,
+        key: jax.Array | None = None,
+        hparams: dict | None = None,
+    ) -> jnp.ndarray:
         """Acting features from the online encoder: obs (..., n) -> z (..., latent).
-        key None -> deterministic (Sto: tanh(mu)); a key -> Sto samples tanh(mu + sigma eps)."""
-        return self._embed(online, self._check_obs(obs, "obs"), key)
+        key None -> deterministic (Sto: tanh(mu)); a key -> Sto samples tanh(mu + sigma eps).
+
+        ``hparams``: the run's ``AgentState.hparams`` (traced in a sweep); the kinds that
+        read one (AmelPredSto: ``repr_min_std``, ``repr_target_sample``) fall back to
+        ``config`` without it. Every method below takes it the same way."""
+        return self._embed(online, self._check_obs(obs, "obs"), key, hparams)
 
     def forward(
         self,
@@ -120,6 +132,7 @@ class Representation:
         action: jnp.ndarray,
         next_obs: jnp.ndarray,
         key: jax.Array | None,
+        hparams: dict | None = None,
     ) -> tuple[jnp.ndarray, jnp.ndarray, dict]:
         """One pass for the agent's joint loss over a batch.
 
@@ -138,31 +151,36 @@ class Representation:
                 f"got {obs.shape} and {next_obs.shape}"
             )
         a = self._action_input(action, obs.shape[0], obs.dtype)
-        z, loss, extra = self._forward(online, target, obs, a, next_obs, key)
+        z, loss, extra = self._forward(online, target, obs, a, next_obs, key, hparams)
         metrics = {"repr_loss": loss, "repr_z_std": jnp.mean(jnp.std(z, axis=0)), **extra}
         if self._target_names:
             metrics["repr_z_abs"] = jnp.mean(jnp.abs(z))
             metrics["repr_z_saturated"] = jnp.mean((jnp.abs(z) > 0.99).astype(jnp.float32))
         return z, loss, metrics
 
-    @property
-    def samples_targets(self) -> bool:
-        """Whether the target encoder's features are a sample (AmelPredSto's default)."""
-        return False
-
     def target_features(
-        self, online: dict, target: dict, obs: jnp.ndarray, key: jax.Array | None = None
+        self,
+        online: dict,
+        target: dict,
+        obs: jnp.ndarray,
+        key: jax.Array | None = None,
+        hparams: dict | None = None,
     ) -> jnp.ndarray:
-        """TD-target features: the target encoder's z, no gradient; a sample drawn with
-        ``key`` where ``samples_targets``, else deterministic."""
-        key = key if self.samples_targets else None
-        return jax.lax.stop_gradient(self._embed(target, self._check_obs(obs, "obs"), key))
+        """TD-target features: the target encoder's z, no gradient; deterministic here
+        (AmelPredSto draws a sample with ``key``)."""
+        obs = self._check_obs(obs, "obs")
+        return jax.lax.stop_gradient(self._embed(target, obs, None, hparams))
 
     def actor_features(
-        self, online: dict, target: dict, obs: jnp.ndarray, key: jax.Array | None = None
+        self,
+        online: dict,
+        target: dict,
+        obs: jnp.ndarray,
+        key: jax.Array | None = None,
+        hparams: dict | None = None,
     ) -> jnp.ndarray:
         """The actor's input, no gradient: the target encoder's z (as the TD targets)."""
-        return self.target_features(online, target, obs, key)
+        return self.target_features(online, target, obs, key, hparams)
 
     def update_target(self, online: dict, target: dict, tau) -> dict:
         """Polyak, SB3 convention: target <- (1 - tau) target + tau online; ``tau`` is
@@ -202,5 +220,5 @@ class LatentRepresentation(Representation):
     def latent_dim(self) -> int:
         return self.config.latent_dim
 
-    def _embed(self, params, obs, key):
+    def _embed(self, params, obs, key, hparams=None):
         return self._apply("encoder", params, obs)

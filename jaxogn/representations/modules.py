@@ -45,33 +45,32 @@ class DetEncoder(nn.Module):
 
 
 class GaussianHead(nn.Module):
-    """Dense(2 latent) split into mu and s, each with its own LayerNorm;
-    sigma = softplus(s) + min_std. (..., m) -> (mu, sigma), each (..., latent)."""
+    """Dense(2 latent) split into mu and s, each with its own LayerNorm.
+    (..., m) -> (mu, softplus(s)), each (..., latent); the caller adds the floor
+    ``min_std`` to get sigma (a per-run value in a sweep, so not a module field)."""
 
     latent: int
-    min_std: float
 
     @nn.compact
     def __call__(self, x: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
         mu, s = jnp.split(dense(2 * self.latent, 1.0)(x), 2, axis=-1)
         mu = nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="mu_norm")(mu)
         s = nn.LayerNorm(epsilon=LAYER_NORM_EPS, name="sigma_norm")(s)
-        return mu, jax.nn.softplus(s) + self.min_std
+        return mu, jax.nn.softplus(s)
 
 
 class StoEncoder(nn.Module):
     """AmelPredSto encoder: Trunk - GaussianHead over the pre-tanh latent.
 
-    (..., n) -> (mu, sigma), each (..., latent).
+    (..., n) -> (mu, softplus(s)), each (..., latent) (sigma without its floor).
     """
 
     hidden: int
     latent: int
-    min_std: float
 
     @nn.compact
     def __call__(self, obs: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-        return GaussianHead(self.latent, self.min_std)(Trunk(self.hidden, self.latent)(obs))
+        return GaussianHead(self.latent)(Trunk(self.hidden, self.latent)(obs))
 
 
 class Transition(nn.Module):

@@ -31,12 +31,12 @@ class Ni(LatentRepresentation):
             "transition": (MLP((mh, mh), c.latent_dim, nn.elu), c.latent_dim + self.action_dim),
         }
 
-    def _forward(self, online, target, obs, action, next_obs, key):
+    def _forward(self, online, target, obs, action, next_obs, key, hparams=None):
         z = self._embed(online, obs, None)
         z_next_hat = self._apply("transition", online, jnp.concatenate([z, action], -1))
         z_next = jax.lax.stop_gradient(self._embed(online, next_obs, None))
         return z, squared_l2(z_next_hat, z_next), {}
 
-    def actor_features(self, online, target, obs, key=None):
+    def actor_features(self, online, target, obs, key=None, hparams=None):
         """The actor's input: the online encoder's z, no gradient."""
         return jax.lax.stop_gradient(self._embed(online, self._check_obs(obs, "obs"), None))

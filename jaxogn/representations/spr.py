@@ -34,7 +34,7 @@ class SPR(LatentRepresentation):
             "prediction": (dense(c.latent_dim, 1.0), c.latent_dim),
         }
 
-    def _forward(self, online, target, obs, action, next_obs, key):
+    def _forward(self, online, target, obs, action, next_obs, key, hparams=None):
         z = self._embed(online, obs, None)
         h = self._apply("transition", online, jnp.concatenate([z, action], -1))
         y_hat = self._apply("prediction", online, self._apply("projection", online, h))

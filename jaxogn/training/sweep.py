@@ -16,7 +16,7 @@ import dataclasses
 import itertools
 import math
 
-from jaxogn.config import HPARAMS, ConfigError, TrainConfig, validate
+from jaxogn.config import BOOLEAN_HPARAMS, HPARAMS, ConfigError, TrainConfig, validate
 
 SWEEPABLE = tuple(HPARAMS)
 _USAGE = f"expected NAME=V1,V2,... with NAME one of {', '.join(SWEEPABLE)}"
@@ -65,6 +65,8 @@ def check_sweep(sweep: dict) -> None:
                 raise ConfigError(f"sweep {name}: values must be finite numbers, got {v!r}")
         if len(set(values)) != len(values):
             raise ConfigError(f"sweep {name} lists a value twice: {list(values)}")
+        if name in BOOLEAN_HPARAMS and not set(values) <= {0, 1}:
+            raise ConfigError(f"sweep {name}: values must be 0 or 1, got {list(values)}")
 
 
 def label(values: dict[str, float]) -> str:
@@ -77,7 +79,7 @@ def with_values(config: TrainConfig, values: dict[str, float]) -> TrainConfig:
     changes: dict[str, dict] = {"agent": {}, "repr": {}}
     for name, v in values.items():
         section, field = HPARAMS[name]
-        changes[section][field] = float(v)
+        changes[section][field] = bool(v) if name in BOOLEAN_HPARAMS else float(v)
     return dataclasses.replace(
         config,
         agent=dataclasses.replace(config.agent, **changes["agent"]),

@@ -1,0 +1,135 @@
+#!/usr/bin/env bash
+# One lease of a GPU, planned: probes, then training runs in priority order, each step
+# logged and its record packed for the trip home. Meant to run detached
+# (``setsid benchmarks/gpu_session.sh SCRATCH &``) so that it outlives the call that
+# starts it; later calls copy SCRATCH/packed/* out. Every step runs even if an earlier
+# one failed; SCRATCH/stages.log has each step's start, end, exit status and seconds.
+#
+#   benchmarks/gpu_session.sh /tmp/gpu            # the planned session (paper preset)
+#   SMOKE=1 benchmarks/gpu_session.sh /tmp/gpu    # the same commands at smoke size (CPU)
+#   benchmarks/gpu_session.sh --ship /tmp/gpu "$OUT" 540   # a later call: collect
+#
+# Steps (STEPS overrides, comma-separated): probe (command buffers on/off, the env at 1
+# env, seeds 5/40/80), then td3, td3-amelpredsto, sac, dqn (grid records, 10 seeds),
+# fast (TD3 and TD3-AmelPredSto, fast preset), ablation (TD3-AmelPredSto sweep:
+# repr_coef x repr_target_sample x repr_min_std, 10 seeds), then the rest of the grid
+# in its priority order. A file SCRATCH/skip_NAME makes the loop pass over step NAME.
+set -u
+if [ "${1:-}" = --ship ]; then # --ship SCRATCH OUT [WAIT_S]: wait for the session to end
+    # (at most WAIT_S seconds), then copy the log and up to 7 packed records not copied yet
+    S=$2
+    for _ in $(seq 1 $(((${4:-0} + 9) / 10))); do
+        grep -q " done$" "$S/stages.log" 2>/dev/null && break
+        sleep 10
+    done
+    cp "$S/stages.log" "$3/" 2>/dev/null
+    touch "$S/shipped"
+    for f in $(ls -tr "$S/packed" | head -100); do
+        grep -qx "$f" "$S/shipped" && continue
+        [ "$(ls "$3" | wc -l)" -ge 8 ] && break
+        cp "$S/packed/$f" "$3/" && echo "$f" >>"$S/shipped"
+    done
+    cat "$S/stages.log"
+    exit 0
+fi
+S=${1:-/tmp/gpu}
+mkdir -p "$S/json" "$S/logs" "$S/packed" "$S/grid" "$S/runs"
+cd "$(dirname "$0")/.."
+CLI="python -m jaxogn.cli.main"
+if [ -n "${SMOKE:-}" ]; then
+    PRESET=smoke SEEDS=2 ITERS=20 PSEEDS=2,3 RUN="--steps 1000 --chunk-steps 500 --eval-chunks 2"
+    FAST_RUN="$RUN"
+else
+    PRESET=paper SEEDS=10 ITERS=2000 PSEEDS=5,40,80 RUN="" FAST_RUN=""
+fi
+DEFAULT_STEPS=probe,td3,td3-amelpredsto,sac,dqn,fast,ablation,sac-amelpredsto,td3-amelpreddet
+DEFAULT_STEPS+=,sac-amelpreddet,td3-spr,sac-spr,td3-ni,dqn-amelpreddet,dqn-amelpredsto
+DEFAULT_STEPS+=,td3-tc,sac-tc,dqn-tc
+
+log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
+step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
+    local name=$1 t0 rc
+    shift
+    log "start $name"
+    t0=$(date +%s)
+    "$@" >"$S/logs/$name.log" 2>&1
+    rc=$?
+    log "end $name rc=$rc $(($(date +%s) - t0)) s"
+}
+pack() { # pack NAME DIR [full]: metrics, config (and eval npz if full) of the runs under DIR
+    local name=$1 dir=$2 part="$S/packed/.$1.part" files
+    files=$(cd "$dir" && find . -name metrics.jsonl -o -name config.json -o -name sweep.csv)
+    [ "${3:-}" = full ] && files="$files $(cd "$dir" && find . -path '*/eval/*.npz')"
+    tar czf "$part" -C "$dir" $files "../../logs/$name.log" 2>>"$S/stages.log"
+    if [ "$(stat -c %s "$part")" -gt 15000000 ]; then # over the trip's limit: last eval only
+        files=$(cd "$dir" && find . -name metrics.jsonl -o -name config.json -o -name '*_0450000.npz')
+        tar czf "$part" -C "$dir" $files "../../logs/$name.log" 2>>"$S/stages.log"
+    fi
+    mv "$part" "$S/packed/$name.tgz" # whole files only: --ship may copy at any moment
+}
+profile() { # profile NAME PARTS: TD3-AmelPredSto's fused chunk (and update), 5 seeds
+    python -m benchmarks.train_profile --parts "$2" --methods td3:amelpred-sto \
+        --chunk-variants fused --iters "$ITERS" --seeds 5 --out "$S/json/$1.json"
+}
+choose_flags() { # the faster of the two probes' XLA flags, into $S/xla_flags
+    python - "$S" <<'EOF'
+import json, sys
+s = sys.argv[1]
+us = {}
+for name in ("profile_default", "profile_cmdbuf"):
+    try:
+        rows = json.load(open(f"{s}/json/{name}.json"))["results"]
+        us[name] = next(r["us_per_iter"] for r in rows if r["part"] == "chunk")
+    except (OSError, KeyError, StopIteration, ValueError):
+        pass
+best = min(us, key=us.get) if us else "profile_default"
+open(f"{s}/xla_flags", "w").write(open(f"{s}/flags_{best}").read() if best != "profile_default" else "")
+print(us, "->", best)
+EOF
+}
+
+CMDBUF="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL"
+CMDBUF+=" --xla_gpu_graph_min_graph_size=1"
+echo "$CMDBUF" >"$S/flags_profile_cmdbuf"
+export XLA_FLAGS=""
+for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
+    if [ -e "$S/skip_$s" ]; then # a later call may drop what no longer fits the lease
+        log "skip $s"
+        continue
+    fi
+    case $s in
+    probe)
+        step profile_default profile profile_default update,chunk
+        XLA_FLAGS="$CMDBUF" step profile_cmdbuf profile profile_cmdbuf chunk
+        step choose_flags choose_flags
+        export XLA_FLAGS="$(cat "$S/xla_flags")"
+        log "XLA_FLAGS=$XLA_FLAGS"
+        step env_probe python -m benchmarks.env_kernel_probe --variants default,pallas \
+            --steps 500 --seeds 5 --out "$S/json/env_kernel_probe.json"
+        step seeds python -m benchmarks.train_throughput --methods td3:amelpred-sto \
+            --seeds "$PSEEDS" --iterations "$ITERS" --out "$S/json/seeds.json"
+        tar czf "$S/packed/.probe.part" -C "$S" json logs stages.log xla_flags
+        mv "$S/packed/.probe.part" "$S/packed/probe.tgz"
+        ;;
+    ablation)
+        step ablation $CLI train --algo td3 --repr amelpred-sto --preset "$PRESET" \
+            --seeds "$SEEDS" $RUN --out "$S/runs/ablation" --no-progress \
+            --sweep "repr_coef=1,0;repr_target_sample=1,0;repr_min_std=1e-5,0.1"
+        pack ablation "$S/runs/ablation"
+        ;;
+    fast)
+        for m in td3:none td3:amelpred-sto; do
+            step "fast-${m/:/-}" $CLI train --algo "${m%%:*}" --repr "${m##*:}" \
+                --preset "$([ -n "${SMOKE:-}" ] && echo smoke || echo fast)" $FAST_RUN \
+                --out "$S/runs/fast-${m/:/-}" --no-progress
+            pack "fast-${m/:/-}" "$S/runs/fast-${m/:/-}"
+        done
+        ;;
+    *)
+        step "$s" $CLI grid --preset "$PRESET" --seeds "$SEEDS" $RUN --only "$s" \
+            --out "$S/grid" --resume --no-report --no-progress
+        pack "$s" "$S/grid/$s" full
+        ;;
+    esac
+done
+log "done"
