@@ -8,6 +8,7 @@ validates the result; ``TrainConfig.to_dict`` / ``from_dict`` round-trip through
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -21,6 +22,25 @@ PRESET_HELP = {
     "paper": "the paper's protocol: 1 env per seed, 450 000 steps in 50 chunks, SB3 defaults",
     "fast": "throughput: 8 envs per seed, 2 gradient steps per iteration, batch 512",
     "smoke": "a tiny run that finishes in seconds on a CPU (2 seeds, 2 000 steps, small nets)",
+}
+
+#: ``--task`` presets: name -> ``TrainConfig.task`` (``TaskParams`` overrides); each
+#: variant preset turns one ``jaxogn.task.variants`` field on at its defaults.
+TASK_PRESETS = {
+    "paper": {},
+    "wind": {"wind": {}},
+    "moving-target": {"target_motion": {}},
+    "obstacles": {"obstacles": {}},
+    "randomised": {"randomisation": {}},
+}
+#: What each task preset is, for ``--help`` and the README.
+TASK_HELP = {
+    "paper": "the paper's task",
+    "wind": "constant wind 0.2-0.5 m/s from a random direction plus 0.1 m/s gusts (tau 1 s)",
+    "moving-target": "the target moves at 0.05-0.15 m/s, bouncing inside the target grid",
+    "obstacles": "3 cylinders (radius 0.05-0.15 m): a collision fails; +5 ranger inputs",
+    "randomised": "mass and thrust x0.9-1.1, motor tau x0.75-1.5, drag x0.5-1.5, "
+    "observation noise std 0-0.02, action latency 0-2 control periods",
 }
 
 
@@ -156,7 +176,8 @@ class TrainConfig:
         observation: 'ts' (target sensors) or 'tc' (target coordinates).
         backend: physics backend, 'analytic' or 'mjx'.
         task: overrides of ``jaxogn.task.params.TaskParams`` fields (e.g. ``targets`` as a list
-            of (x, y, z) m, ``episode_time``); empty = the paper's task.
+            of (x, y, z) m, ``episode_time``, a variant such as ``{"wind": {}}``, see
+            ``TASK_PRESETS``); empty = the paper's task.
         num_seeds: seeds trained in parallel (a vmap axis).  seed: base seed.
         total_steps: env transitions per seed.  chunk_steps: transitions per chunk.
         num_envs: parallel envs per seed.  learning_starts: random-action transitions.
@@ -241,6 +262,13 @@ def _preset_fields(preset: str, algo: str) -> tuple[dict, dict, dict]:
             agent.update(target_update_interval=200)
         return run, agent, dict(hidden_dim=64, latent_dim=16, model_hidden_dim=64)
     raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+
+
+def task_preset(name: str) -> dict:
+    """The ``TrainConfig.task`` of ``--task name`` (a fresh dict; ``ConfigError`` for an
+    unknown name)."""
+    _choice("task", name, tuple(TASK_PRESETS))
+    return copy.deepcopy(TASK_PRESETS[name])
 
 
 def hparams_of(agent: AgentConfig, representation: ReprConfig) -> dict[str, float]:

@@ -12,6 +12,11 @@ accelerators the 16 physics steps of a period are unrolled so that XLA fuses the
 Each physics step runs the firmware PID (``pid``), the motor lag (``vehicle``) and the
 rigid body of the selected backend: ``analytic`` (``dynamics``, pure JAX, default)
 or ``mjx`` (MuJoCo XLA, ``mjx_backend``).
+
+Task variants (wind, moving targets, obstacles, domain randomisation) are fields of
+``TaskParams`` (``jaxogn.task.variants``), off by default; their per-episode draws are
+``EnvState.variant``. Their random numbers come from ``fold_in`` of the reset and step
+keys, so the paper task's draws are unchanged.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from jaxogn.config import BACKENDS
 from jaxogn.pid import PIDParams, PIDState, pid_reset, pid_step
 from jaxogn.sim.dynamics import RigidBody, analytic_step, hovering_body, quat_to_euler
 from jaxogn.sim.vehicle import VehicleParams, motor_lag, pwm_to_thrust
+from jaxogn.task import variants
 from jaxogn.task.params import (
     NUM_DISCRETE_ACTIONS,
     TaskParams,
@@ -34,14 +40,23 @@ from jaxogn.task.params import (
 )
 from jaxogn.task.reward import reward_terms
 from jaxogn.task.sensors import OBS_DIMS, observe, safe_norm
-from jaxogn.validation import require_choice, require_positive
+from jaxogn.validation import concrete, require_choice, require_positive
 
 OBSERVATIONS = tuple(OBS_DIMS)
 ACTION_TYPES = ("continuous", "discrete")
 ROLLOUTS = ("jax", "pallas")
 
 #: Termination causes reported in ``info["cause"]``.
-CAUSES = ("running", "success", "flipped", "outside", "risk", "stalled", "time_limit")
+CAUSES = (
+    "running",
+    "success",
+    "flipped",
+    "outside",
+    "risk",
+    "stalled",
+    "time_limit",
+    "collision",
+)
 CAUSE = {name: i for i, name in enumerate(CAUSES)}
 
 
@@ -97,6 +112,18 @@ class EnvParams:
         require_choice("rollout", self.rollout, ROLLOUTS)
         if self.rollout == "pallas" and self.backend != "analytic":
             raise ValueError(f"rollout 'pallas' needs backend 'analytic', got {self.backend!r}")
+        if self.rollout == "pallas" and self.task.changes_physics:
+            raise ValueError(
+                "rollout 'pallas' bakes the vehicle into its kernel; the wind and "
+                "randomisation variants need rollout 'jax'"
+            )
+        rand = self.task.randomisation
+        latency = None if rand is None else concrete(rand.latency)
+        if latency is not None and latency[1] >= self.k_min:
+            raise ValueError(
+                f"RandomisationParams.latency {self.task.randomisation.latency} must stay "
+                f"below k_min ({self.k_min}) control periods"
+            )
 
     @property
     def discrete(self) -> bool:
@@ -104,7 +131,9 @@ class EnvParams:
 
     @property
     def obs_dim(self) -> int:
-        return OBS_DIMS[self.observation]
+        """Observation size: the kind's, plus the ranger deck with obstacles."""
+        ranger = variants.RANGER_DIM if self.task.obstacles is not None else 0
+        return OBS_DIMS[self.observation] + ranger
 
     @property
     def action_dim(self) -> int:
@@ -131,10 +160,12 @@ class EnvState:
     """Full env state of one episode.
 
     Attributes:
-        sim: physical state.  target: target position (3,) m.  target_index: int32.
+        sim: physical state.  target: current target position (3,) m.
+        target_index: int32 (the target the episode started with).
         time: simulated time, s.  steps: agent steps taken.
         outside_count, risk_count: consecutive agent steps outside / in the risk zone.
         still_time: accumulated no-movement time outside the goal zone, s.
+        variant: per-episode draws of the task variants (empty for the paper task).
     """
 
     sim: SimState
@@ -145,6 +176,7 @@ class EnvState:
     outside_count: jnp.ndarray
     risk_count: jnp.ndarray
     still_time: jnp.ndarray
+    variant: variants.VariantState = variants.VariantState()
 
 
 def _rigid_body_step(params: EnvParams):
@@ -155,15 +187,16 @@ def _rigid_body_step(params: EnvParams):
     return analytic_step
 
 
-def physics_step(params: EnvParams, sim: SimState, command) -> SimState:
-    """One 2 ms physics step: PID tick, motor lag, rigid-body integration."""
+def physics_step(params: EnvParams, sim: SimState, command, wind=None) -> SimState:
+    """One 2 ms physics step: PID tick, motor lag, rigid-body integration in ``wind``
+    (3,) world m/s (``None``: still air)."""
     pid, pwm = pid_step(params.pid, sim.pid, command, sim.body, params.dt)
     motor = motor_lag(params.vehicle, sim.motor, pwm_to_thrust(params.vehicle, pwm), params.dt)
-    body = _rigid_body_step(params)(params.vehicle, sim.body, motor, params.dt)
+    body = _rigid_body_step(params)(params.vehicle, sim.body, motor, params.dt, wind)
     return SimState(body=body, motor=motor, pid=pid)
 
 
-def control_period(params: EnvParams, sim: SimState, command) -> SimState:
+def control_period(params: EnvParams, sim: SimState, command, wind=None) -> SimState:
     """One 32 ms control period: the area constraint, then ``substeps`` unrolled
     physics steps with the (constrained) command held (unrolled or looped, see
     ``EnvParams.unroll``)."""
@@ -172,25 +205,43 @@ def control_period(params: EnvParams, sim: SimState, command) -> SimState:
     unroll = jax.default_backend() != "cpu" if params.unroll is None else params.unroll
     if unroll:
         for _ in range(params.substeps):
-            sim = physics_step(params, sim, command)
+            sim = physics_step(params, sim, command, wind)
         return sim
-    return jax.lax.fori_loop(0, params.substeps, lambda _, s: physics_step(params, s, command), sim)
+    return jax.lax.fori_loop(
+        0, params.substeps, lambda _, s: physics_step(params, s, command, wind), sim
+    )
 
 
-def hold_action(params: EnvParams, sim: SimState, command, k) -> SimState:
-    """Hold ``command`` for ``k`` control periods (``k_max`` run, the rest masked)."""
+def hold_action(
+    params: EnvParams, sim: SimState, command, k, wind=None, latency=None, previous=None
+) -> SimState:
+    """Hold ``command`` for ``k`` control periods (``k_max`` run, the rest masked).
+
+    Args:
+        wind: (3,) world m/s the drag sees (``None``: still air).
+        latency, previous: with a latency (int32 control periods), ``previous`` (4,)
+            is held for the first ``latency`` periods (``None``: no latency).
+    """
     if params.rollout == "pallas":
         from jaxogn.pallas_rollout import hold_action_pallas
 
         return hold_action_pallas(params, sim, command, k)
     unroll = params.k_max if params.unroll_periods else 1
+
+    def command_at(j):
+        return command if latency is None else jnp.where(j < latency, previous, command)
+
     if params.k_min == params.k_max:
         return jax.lax.fori_loop(
-            0, params.k_max, lambda _, s: control_period(params, s, command), sim, unroll=unroll
+            0,
+            params.k_max,
+            lambda j, s: control_period(params, s, command_at(j), wind),
+            sim,
+            unroll=unroll,
         )
 
     def period(s, j):
-        new = control_period(params, s, command)
+        new = control_period(params, s, command_at(j), wind)
         return jax.tree.map(lambda n, o: jnp.where(j < k, n, o), new, s), None
 
     sim, _ = jax.lax.scan(period, sim, jnp.arange(params.k_max), unroll=unroll)
@@ -206,11 +257,40 @@ def initial_sim(params: EnvParams) -> SimState:
     )
 
 
-def reset_to_target(params: EnvParams, target_index) -> tuple[jnp.ndarray, EnvState]:
-    """Start an episode with target ``params.task.targets[target_index]``."""
+def episode_params(params: EnvParams, variant: variants.VariantState) -> EnvParams:
+    """``params`` with the episode's randomised vehicle, if any."""
+    return params if variant.vehicle is None else params.replace(vehicle=variant.vehicle)
+
+
+def observation(params: EnvParams, state: EnvState, key=None) -> jnp.ndarray:
+    """The agent's observation of ``state`` (``params.obs_dim``,): the kind's, then the
+    ranger deck (obstacles), plus the sensor noise (randomisation, from ``key``)."""
+    body, variant = state.sim.body, state.variant
+    obs = observe(params.task, body, state.target, params.observation)
+    if variant.obstacles is not None:
+        yaw = quat_to_euler(body.quat)[2]
+        ranger = variants.ranger_observation(params.task, variant.obstacles, body.pos, yaw)
+        obs = jnp.concatenate([obs, ranger])
+    if variant.noise_std is not None:
+        obs = obs + variant.noise_std * jax.random.normal(key, obs.shape)
+        obs = jnp.clip(obs, -1.0, 1.0)
+    return obs
+
+
+def reset_to_target(params: EnvParams, target_index, key=None) -> tuple[jnp.ndarray, EnvState]:
+    """Start an episode with target ``params.task.targets[target_index]``.
+
+    ``key`` draws the task variants' episode (obstacles, wind, ...); it may be ``None``
+    for the paper task, which draws nothing.
+    """
+    task = params.task
+    if key is None and any(getattr(task, f) is not None for f in variants.VARIANT_FIELDS):
+        raise ValueError("reset_to_target needs a key when a task variant is on")
     target_index = jnp.asarray(target_index, jnp.int32)
-    target = jnp.asarray(params.task.targets, jnp.float32)[target_index]
-    sim = initial_sim(params)
+    target = jnp.asarray(task.targets, jnp.float32)[target_index]
+    start = jnp.asarray(task.start_pos, jnp.float32)
+    variant = variants.draw_variants(key, task, params.vehicle, start, target)
+    sim = initial_sim(episode_params(params, variant))
     zero_i, zero_f = jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32)
     state = EnvState(
         sim=sim,
@@ -221,14 +301,16 @@ def reset_to_target(params: EnvParams, target_index) -> tuple[jnp.ndarray, EnvSt
         outside_count=zero_i,
         risk_count=zero_i,
         still_time=zero_f,
+        variant=variant,
     )
-    return observe(params.task, sim.body, target, params.observation), state
+    obs_key = None if key is None else jax.random.fold_in(key, 1)
+    return observation(params, state, obs_key), state
 
 
 def reset(key, params: EnvParams) -> tuple[jnp.ndarray, EnvState]:
     """Start an episode with a target drawn uniformly from ``params.task.targets``."""
     n = jnp.asarray(params.task.targets).shape[0]
-    return reset_to_target(params, jax.random.randint(key, (), 0, n))
+    return reset_to_target(params, jax.random.randint(key, (), 0, n), jax.random.fold_in(key, 1))
 
 
 def draw_periods(key, params: EnvParams):
@@ -240,7 +322,8 @@ def step(key, state: EnvState, action, params: EnvParams):
     """One agent step.
 
     Args:
-        key: PRNG key (draws the reaction time).
+        key: PRNG key (draws the reaction time; ``fold_in`` 1 and 2 of it the gusts
+            and the sensor noise of the variants).
         state: current episode state.
         action: (4,) float in [-1, 1] (continuous) or an int in [0, 9) (discrete).
         params: env params.
@@ -248,16 +331,29 @@ def step(key, state: EnvState, action, params: EnvParams):
     Returns:
         (obs, state, reward, terminated, truncated, info). ``info`` holds every reward
         term, the zone flags, ``cause`` (index into ``CAUSES``), ``periods`` (k),
-        ``dt_step`` (s), ``position`` (3,), ``yaw`` and ``distance``.
+        ``dt_step`` (s), ``position`` (3,), ``yaw``, ``distance`` and ``target`` (3,),
+        the current target position.
     """
     task = params.task
     k = draw_periods(key, params)
     dt_step = k.astype(jnp.float32) * params.control_period
     command = action_to_command(task, action, params.discrete)
     prev_pos = state.sim.body.pos
-    sim = hold_action(params, state.sim, command, k)
+    variant = state.variant
+    sim = hold_action(
+        episode_params(params, variant),
+        state.sim,
+        command,
+        k,
+        wind=variants.air_wind(variant),
+        latency=variant.latency,
+        previous=variant.command,
+    )
+    variant, target = variants.advance_variants(
+        jax.random.fold_in(key, 1), task, variant, state.target, command, dt_step
+    )
     roll, pitch, yaw = quat_to_euler(sim.body.quat)
-    terms = reward_terms(task, prev_pos, sim.body.pos, yaw, state.target, dt_step)
+    terms = reward_terms(task, prev_pos, sim.body.pos, yaw, target, dt_step)
 
     outside_count = jnp.where(terms["outside"], state.outside_count + 1, 0)
     risk_count = jnp.where(terms["in_risk"], state.risk_count + 1, 0)
@@ -274,6 +370,15 @@ def step(key, state: EnvState, action, params: EnvParams):
         ]
     )
     failed = jnp.any(failures)
+    collided = (
+        jnp.bool_(False)
+        if variant.obstacles is None
+        else variants.collides(task, variant.obstacles, sim.body.pos)
+    )
+    failed_cause = jnp.where(
+        jnp.any(failures), CAUSE["flipped"] + jnp.argmax(failures), CAUSE["collision"]
+    )
+    failed = failed | collided
     success = terms["goal_pose"] & ~failed
     time_up = time >= task.episode_time
     truncates_on_success = jnp.asarray(task.success_truncates, bool)
@@ -281,7 +386,7 @@ def step(key, state: EnvState, action, params: EnvParams):
     truncated = ~terminated & (time_up | success)
     cause = jnp.where(
         failed,
-        CAUSE["flipped"] + jnp.argmax(failures),
+        failed_cause,
         jnp.where(
             success, CAUSE["success"], jnp.where(time_up, CAUSE["time_limit"], CAUSE["running"])
         ),
@@ -298,15 +403,16 @@ def step(key, state: EnvState, action, params: EnvParams):
 
     new_state = EnvState(
         sim=sim,
-        target=state.target,
+        target=target,
         target_index=state.target_index,
         time=time,
         steps=state.steps + 1,
         outside_count=outside_count,
         risk_count=risk_count,
         still_time=still_time,
+        variant=variant,
     )
-    obs = observe(task, sim.body, state.target, params.observation)
+    obs = observation(params, new_state, jax.random.fold_in(key, 2))
     info = dict(
         terms,
         r_fail=r_fail,
@@ -317,6 +423,7 @@ def step(key, state: EnvState, action, params: EnvParams):
         dt_step=dt_step,
         position=sim.body.pos,
         yaw=yaw,
+        target=target,
     )
     return obs, new_state, reward, terminated, truncated, info
 

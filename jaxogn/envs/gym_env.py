@@ -174,7 +174,10 @@ class OGNGymEnv(gym.Env):
                     f"options['target_index'] must be an int in [0, {self._num_targets}), "
                     f"got {target_index!r}"
                 )
-            obs, self._state = _single_reset_to_target(self._device_params, np.int32(target_index))
+            self._key, reset_key = jax.random.split(self._key)
+            obs, self._state = _single_reset_to_target(
+                self._device_params, np.int32(target_index), reset_key
+            )
         return np.asarray(obs), {"target_index": np.asarray(self._state.target_index)[()]}
 
     def step(self, action):

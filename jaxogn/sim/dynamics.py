@@ -126,13 +126,16 @@ def rotate_inverse(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
     return rotate(q * jnp.array([1.0, -1.0, -1.0, -1.0]), v)
 
 
-def drag_force(params: VehicleParams, quat: jnp.ndarray, vel: jnp.ndarray) -> jnp.ndarray:
-    """World-frame linear drag, N, (3,): ``R diag(drag) R^T v``."""
-    return rotate(quat, jnp.asarray(params.drag) * rotate_inverse(quat, vel))
+def drag_force(params: VehicleParams, quat: jnp.ndarray, vel: jnp.ndarray, wind=None):
+    """World-frame linear drag, N, (3,): ``R diag(drag) R^T (v - wind)``, with ``vel``
+    and ``wind`` (3,) world m/s (``None``: still air)."""
+    air = vel if wind is None else vel - wind
+    return rotate(quat, jnp.asarray(params.drag) * rotate_inverse(quat, air))
 
 
-def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray):
-    """Newton-Euler accelerations of the body under motor ``thrust`` (4,) N.
+def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, wind=None):
+    """Newton-Euler accelerations of the body under motor ``thrust`` (4,) N in
+    ``wind`` (3,) world m/s (``None``: still air).
 
     Returns:
         (linear acceleration, world frame, m/s^2 (3,);
@@ -141,7 +144,7 @@ def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray):
     force_b, torque_b = body_wrench(params, thrust)
     gravity = jnp.array([0.0, 0.0, -1.0]) * params.gravity
     lin = (
-        rotate(body.quat, force_b) + drag_force(params, body.quat, body.vel)
+        rotate(body.quat, force_b) + drag_force(params, body.quat, body.vel, wind)
     ) / params.mass + gravity
     inertia = jnp.asarray(params.inertia)
     gyro = jnp.cross(body.omega, inertia * body.omega)
@@ -149,13 +152,16 @@ def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray):
     return lin, ang
 
 
-def analytic_step(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, dt) -> RigidBody:
-    """Advance the body by ``dt`` s under motor ``thrust`` (4,) N, semi-implicit Euler.
+def analytic_step(
+    params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, dt, wind=None
+) -> RigidBody:
+    """Advance the body by ``dt`` s under motor ``thrust`` (4,) N in ``wind`` (3,)
+    world m/s (``None``: still air), semi-implicit Euler.
 
     Velocities are updated first and positions use the new velocities, as MuJoCo's
     Euler integrator does, so both backends integrate the same way.
     """
-    lin, ang = accelerations(params, body, thrust)
+    lin, ang = accelerations(params, body, thrust, wind)
     vel = body.vel + dt * lin
     omega = body.omega + dt * ang
     return RigidBody(

@@ -183,16 +183,20 @@ def vehicle_model(params: VehicleParams, dt) -> mjx.Model:
     )
 
 
-def mjx_step(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, dt) -> RigidBody:
-    """Advance the body by ``dt`` s under motor ``thrust`` (4,) N with ``mjx.step``.
+def mjx_step(
+    params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, dt, wind=None
+) -> RigidBody:
+    """Advance the body by ``dt`` s under motor ``thrust`` (4,) N in ``wind`` (3,)
+    world m/s (``None``: still air) with ``mjx.step``.
 
     Same contract as ``dynamics.analytic_step``: semi-implicit Euler (velocities
-    first, positions with the new velocities), drag from the state at the start of
-    the step (applied through ``xfrc_applied``, world frame, at the centre of mass).
+    first, positions with the new velocities), drag of the air-relative velocity from
+    the state at the start of the step (applied through ``xfrc_applied``, world frame,
+    at the centre of mass).
     """
     model = vehicle_model(params, dt)
     _, data = _template()
-    drag = drag_force(params, body.quat, body.vel)
+    drag = drag_force(params, body.quat, body.vel, wind)
     data = data.replace(
         qpos=jnp.concatenate([body.pos, body.quat]),
         qvel=jnp.concatenate([body.vel, body.omega]),

@@ -12,6 +12,14 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxogn.task.variants import (
+    VARIANT_FIELDS,
+    ObstacleParams,
+    RandomisationParams,
+    TargetMotionParams,
+    WindParams,
+    make_variant,
+)
 from jaxogn.validation import concrete, require, require_nonnegative, require_positive
 
 AREA_LOW = (-1.15, -1.15, 0.25)
@@ -66,6 +74,8 @@ class TaskParams:
         penalty: size of the area/risk penalty and of the failure penalty.
         success_reward: reward on success.  pose_weight: weight of r_pose.
         sensor_lambda: distance scale of the virtual target sensors, m.
+        wind, target_motion, obstacles, randomisation: the task variants
+            (``jaxogn.task.variants``); ``None`` (default) = off, the paper task.
     """
 
     area_low: tuple[float, float, float] = AREA_LOW
@@ -90,6 +100,10 @@ class TaskParams:
     success_reward: float = 10.0
     pose_weight: float = 0.1
     sensor_lambda: float = 0.5
+    wind: WindParams | None = None
+    target_motion: TargetMotionParams | None = None
+    obstacles: ObstacleParams | None = None
+    randomisation: RandomisationParams | None = None
 
     def __post_init__(self):
         require(
@@ -122,6 +136,12 @@ class TaskParams:
             require_positive(f"TaskParams.action_scale[{i}]", v)
 
     @property
+    def changes_physics(self) -> bool:
+        """Whether a variant that is on changes the vehicle's physics (wind,
+        randomisation): such tasks need the pure-JAX rollout."""
+        return self.wind is not None or self.randomisation is not None
+
+    @property
     def d_risk(self):
         """Risk distance ``4 h + r``, m."""
         return 4.0 * self.target_height + self.target_radius
@@ -138,7 +158,8 @@ class TaskParams:
 
 
 def make_task(overrides: dict | None = None) -> TaskParams:
-    """``TaskParams`` with field overrides; list values become arrays/tuples as needed.
+    """``TaskParams`` with field overrides; list values become arrays/tuples as needed
+    and the variant fields accept dicts of their fields (``{}`` = the defaults).
 
     Raises ``TypeError`` for unknown fields and ``ValueError`` for bad values.
     """
@@ -153,7 +174,9 @@ def make_task(overrides: dict | None = None) -> TaskParams:
             else np.zeros((0, 3), np.float32)
         )
     for name, value in overrides.items():
-        if isinstance(value, list):
+        if name in VARIANT_FIELDS:
+            overrides[name] = make_variant(name, value)
+        elif isinstance(value, list):
             overrides[name] = tuple(value)
     return TaskParams(**overrides)
 

@@ -3,7 +3,8 @@
 All episodes of one policy run as one ``vmap`` inside a ``lax.scan`` over agent steps,
 for a fixed horizon that covers the 60 s limit at the shortest reaction time; an
 episode that ended is frozen (its state, return and metrics stop changing). Trials of
-a target differ by the env key (the random reaction time).
+a target differ by the env key (the random reaction time, and the episode draws of
+the task variants: obstacles, wind, ...).
 """
 
 from __future__ import annotations
@@ -33,18 +34,21 @@ def run_episodes(params: EnvParams, policy: Callable, key, trials: int) -> dict:
     Args:
         params: env params (static config must be concrete).
         policy: ``obs (E, obs_dim) -> actions (E, ...)``, deterministic.
-        key: PRNG key for the env (reaction times).  trials: episodes per target.
+        key: PRNG key for the env (reaction times, variant draws).  trials: episodes
+            per target.
 
     Returns:
         dict of arrays with leading shape (num_targets, trials): ``return``, ``length``,
         ``success``, ``final_distance``, ``path_length``, ``cause``; and per step
-        ``positions`` (..., T, 3), ``yaw`` (..., T), ``valid`` (..., T).
+        ``positions`` (..., T, 3), ``yaw`` (..., T), ``valid`` (..., T); with obstacles
+        ``obstacles`` (..., count, 3), the episode's cylinders (x, y, radius) m.
     """
     targets = jnp.asarray(params.task.targets)
     n_targets = targets.shape[0]
     n = n_targets * trials
     index = jnp.repeat(jnp.arange(n_targets), trials)
-    obs, state = jax.vmap(env.reset_to_target, in_axes=(None, 0))(params, index)
+    reset_keys = jax.random.split(jax.random.fold_in(key, 1), n)
+    obs, state = jax.vmap(env.reset_to_target, in_axes=(None, 0, 0))(params, index, reset_keys)
     start = state.sim.body.pos
     step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
@@ -94,6 +98,8 @@ def run_episodes(params: EnvParams, policy: Callable, key, trials: int) -> dict:
         "yaw": yaw,
         "valid": valid,
     }
+    if state.variant.obstacles is not None:
+        out["obstacles"] = state.variant.obstacles
     return jax.tree.map(lambda x: x.reshape((n_targets, trials) + x.shape[1:]), out)
 
 

@@ -86,20 +86,25 @@ class TrainState:
 
 
 def env_params(config: TrainConfig) -> EnvParams:
-    """The env of a run: observation, backend, action type and targets."""
+    """The env of a run: observation, backend, action type and task (variants too)."""
+    task = make_task(config.task)
     return EnvParams(
-        task=make_task(config.task),
+        task=task,
         observation=config.observation,
         backend=config.backend,
         action_type="discrete" if config.method_id.discrete else "continuous",
-        rollout="pallas" if _pallas_rollout(config) else "jax",
+        rollout="pallas" if _pallas_rollout(config, task) else "jax",
     )
 
 
-def _pallas_rollout(config: TrainConfig) -> bool:
+def _pallas_rollout(config: TrainConfig, task) -> bool:
     """The agent step's physics as one Pallas kernel: on accelerators with the analytic
-    backend (measured 13x faster per agent step on an H200; see BENCHMARKS.md)."""
-    return jax.default_backend() != "cpu" and config.backend == "analytic"
+    backend (measured 13x faster per agent step on an H200; see BENCHMARKS.md), unless a
+    task variant changes the physics (wind, randomisation: the kernel bakes the vehicle
+    in, see ``jaxogn.task.variants``)."""
+    return (
+        jax.default_backend() != "cpu" and config.backend == "analytic" and not task.changes_physics
+    )
 
 
 def first_update(config: TrainConfig) -> int:
