@@ -66,10 +66,15 @@ PARKED = 1000.0
 
 
 def _require_range(name: str, value, lower_ok) -> None:
-    """``value`` is (low, high) with ``low <= high`` and ``lower_ok(low)``."""
-    require(name, value, lambda a: a.shape == (2,), "a (low, high) pair")
+    """``value`` is (low, high) with ``low <= high`` and ``lower_ok(low)`` (elementwise
+    for batched leaves)."""
+
+    def pair(a):
+        return a.ndim >= 1 and a.shape[0] == 2  # (2,) or batched (2, ...)
+
+    require(name, value, pair, "a (low, high) pair")
     arr = concrete(value)
-    if arr is not None and arr.shape == (2,):
+    if arr is not None and pair(arr):
         require(name, value, lambda a: (a[0] <= a[1]) & lower_ok(a[0]), _RANGE_WHAT[lower_ok])
 
 
