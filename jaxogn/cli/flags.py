@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from jaxogn.config import BACKENDS, PRESET_HELP, PRESETS, ConfigError
+from jaxogn.config import BACKENDS, PRESET_HELP, PRESETS, TASK_HELP, TASK_PRESETS, ConfigError
 from jaxogn.methods import ALGOS, OBSERVATIONS, REPRS
 
 EXIT_USAGE = 2
@@ -125,6 +125,18 @@ def eval_chunks_help() -> str:
     )
 
 
+def add_task_flag(p: argparse.ArgumentParser, default: str | None = "paper") -> None:
+    """``--task NAME``: the task preset (``jaxogn.config.TASK_PRESETS``)."""
+    what = "; ".join(f"{name}: {text}" for name, text in TASK_HELP.items())
+    shown = default or "the run's task"
+    p.add_argument(
+        "--task",
+        choices=tuple(TASK_PRESETS),
+        default=default,
+        help=f"task variant (default {shown}): {what}",
+    )
+
+
 def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None:
     """Flags that select and override a configuration."""
     if single:
@@ -145,6 +157,7 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
             "(default %(default)s)",
         )
     p.add_argument("--preset", choices=PRESETS, default="paper", help=preset_help())
+    add_task_flag(p)
     p.add_argument(
         "--backend",
         choices=BACKENDS,
@@ -190,9 +203,10 @@ def run_overrides(args) -> dict:
 
 def config_from_args(args, algo: str, repr_kind: str, observation: str):
     """Resolve a ``TrainConfig`` from parsed flags (raises ConfigError)."""
-    from jaxogn.config import make_config
+    from jaxogn.config import make_config, task_preset
 
     run = run_overrides(args)
+    run["task"] = task_preset(args.task)
     agent = {
         field: getattr(args, flag)
         for flag, (field, _) in AGENT_FLAGS.items()

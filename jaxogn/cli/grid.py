@@ -11,12 +11,13 @@ from jaxogn.cli.flags import (
     EXIT_USAGE,
     add_devices_flag,
     add_run_flags,
+    add_task_flag,
     eval_chunks_help,
     parse_eval_chunks,
     preset_help,
     run_overrides,
 )
-from jaxogn.config import PRESETS, ConfigError
+from jaxogn.config import PRESETS, ConfigError, task_preset
 from jaxogn.experiment.grid import grid_configs, run_grid
 from jaxogn.experiment.rundir import RunDirError
 
@@ -26,8 +27,12 @@ DESCRIPTION = "Train and evaluate every configuration of the paper, then write t
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxogn grid", description=DESCRIPTION)
     p.add_argument("--preset", choices=PRESETS, default="paper", help=preset_help())
+    add_task_flag(p)
     p.add_argument(
-        "--out", type=Path, default=None, help="grid directory (default: runs/grid-<preset>)"
+        "--out",
+        type=Path,
+        default=None,
+        help="grid directory (default: runs/grid-<preset>, -<task> for a variant)",
     )
     p.add_argument(
         "--only",
@@ -47,11 +52,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _suffix(task: str) -> str:
+    return "" if task == "paper" else f"-{task}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """``jaxogn grid --preset paper [--out DIR] [--only M,...] [--seeds N] [--steps N]``."""
     args = build_parser().parse_args(argv)
     try:
         overrides = run_overrides(args)
+        overrides["task"] = task_preset(args.task)
         eval_chunks = parse_eval_chunks(args.eval_chunks)
         if eval_chunks is not None:
             overrides["eval_chunks"] = eval_chunks
@@ -60,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         run_grid(
             configs,
-            args.out or Path("runs") / f"grid-{args.preset}",
+            args.out or Path("runs") / f"grid-{args.preset}{_suffix(args.task)}",
             resume=args.resume,
             force=args.force,
             progress=not args.no_progress,

@@ -1,9 +1,9 @@
 """Train, evaluate, export and report the jaxogn object-goal navigation agents.
 
-    jaxogn train [--algo td3 --repr amelpred-sto --obs ts --preset paper ...]
-    jaxogn eval RUN_DIR_OR_CHECKPOINT
+    jaxogn train [--algo td3 --repr amelpred-sto --obs ts --preset paper --task paper ...]
+    jaxogn eval RUN_DIR_OR_CHECKPOINT [--task wind]
     jaxogn export RUN_DIR_OR_CHECKPOINT --format onnx|npz --out FILE
-    jaxogn grid --preset paper
+    jaxogn grid --preset paper [--task paper]
     jaxogn report RUN_DIRS... --out DIR
     jaxogn cost
     jaxogn bench [--quick]
@@ -30,14 +30,17 @@ from jaxogn.cli.flags import (
     UsageError,
     add_config_flags,
     add_devices_flag,
+    add_task_flag,
     config_from_args,
     positive_int,
 )
 from jaxogn.config import ConfigError
 
 
-def default_run_dir(config) -> Path:
-    return Path("runs") / f"{config.method_id.slug}-{config.preset}"
+def default_run_dir(config, task: str = "paper") -> Path:
+    """runs/<method>-<preset>, with -<task> for a task variant."""
+    suffix = "" if task == "paper" else f"-{task}"
+    return Path("runs") / f"{config.method_id.slug}-{config.preset}{suffix}"
 
 
 def cmd_train(args) -> int:
@@ -46,7 +49,7 @@ def cmd_train(args) -> int:
 
     config = config_from_args(args, args.algo, args.repr, args.obs)
     sweep = parse_sweep(args.sweep) if args.sweep else None
-    out = Path(args.out) if args.out else default_run_dir(config)
+    out = Path(args.out) if args.out else default_run_dir(config, args.task)
     try:
         _, records = runner.run(
             config,
@@ -125,12 +128,26 @@ def cmd_eval(args) -> int:
     if not (path / "config.json").exists():
         raise UsageError(f"{args.checkpoint}: not a run directory or checkpoint (no config.json)")
     trainer, state, chunk = runner.restore(path, chunk, devices=args.devices)
+    changes = {}
     if args.trials is not None:
+        changes["eval_trials"] = args.trials
+    if args.task is not None:
+        from jaxogn.config import task_preset
+
+        changes["task"] = task_preset(args.task)
+    if changes:
         import dataclasses
 
+        from jaxogn.config import validate
         from jaxogn.training.trainer import make_train
 
-        trainer = make_train(dataclasses.replace(trainer.config, eval_trials=args.trials))
+        trained_dim = trainer.env.obs_dim
+        trainer = make_train(validate(dataclasses.replace(trainer.config, **changes)))
+        if trainer.env.obs_dim != trained_dim:
+            raise UsageError(
+                f"--task {args.task} observes {trainer.env.obs_dim} inputs but the run's "
+                f"agent takes {trained_dim}: evaluate it on a task with the same observation"
+            )
     results = trainer.evaluate(state)
     step = chunk * trainer.config.chunk_steps
     record = runner.eval_record(trainer, results, chunk, step)
@@ -181,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="episodes per target and seed (default: the run's eval_trials)",
     )
+    add_task_flag(p, default=None)
     add_devices_flag(p)
     p.add_argument(
         "--out", default=None, help="write the per-episode arrays to this .npz (default: none)"
