@@ -1,4 +1,4 @@
-"""Environment throughput: agent steps/s and physics steps/s per backend and batch size.
+"""Environment throughput: agent steps/s and physics steps/s per task, backend and batch size.
 
 Random uniform actions, auto-reset on (``jaxogn.envs.wrappers.step``), ``--steps`` agent
 steps as one ``lax.scan`` inside one jit over ``n`` vmapped envs; compile time apart, a
@@ -8,8 +8,11 @@ Physics steps count the 2 ms steps actually simulated, 16 x k per agent step wit
 drawn reaction time (5..7 periods); ``masked`` counts the 16 x k_max steps that run under
 vmap (the periods past k are computed and discarded).
 
+``--task`` names task presets (``jaxogn.config.TASK_PRESETS``); ``vs paper`` is a row's
+time per call over the paper task's at the same backend and size (when measured).
+
     python -m benchmarks.env_throughput --sizes 1,1024 --backend analytic --steps 50 \\
-        --repeats 3 --out results.json
+        --repeats 3 --task paper,wind,obstacles --out results.json
 """
 
 from __future__ import annotations
@@ -30,10 +33,13 @@ from benchmarks.common import (
     time_jitted,
     write_json,
 )
+from jaxogn.config import TASK_PRESETS, task_preset
 from jaxogn.env import BACKENDS, EnvParams
 from jaxogn.envs import wrappers
+from jaxogn.task.params import make_task
 
 COLUMNS = (
+    ("task", "task", "s"),
     ("backend", "backend", "s"),
     ("num_envs", "envs", ","),
     ("steps", "steps", "d"),
@@ -42,6 +48,7 @@ COLUMNS = (
     ("agent_steps_per_s", "agent steps/s", ",.0f"),
     ("physics_steps_per_s", "physics steps/s", ",.0f"),
     ("masked_physics_steps_per_s", "incl. masked/s", ",.0f"),
+    ("vs_paper", "vs paper", ".2f"),
 )
 
 
@@ -65,9 +72,11 @@ def rollout_fn(params: EnvParams, num_envs: int, steps: int):
     return rollout
 
 
-def measure(backend: str, num_envs: int, steps: int, repeats: int, unroll) -> dict:
-    """One benchmark point: timings and rates."""
-    params = EnvParams(backend=backend, unroll=unroll)
+def measure(
+    backend: str, num_envs: int, steps: int, repeats: int, unroll, task: str = "paper"
+) -> dict:
+    """One benchmark point of task preset ``task``: timings and rates."""
+    params = EnvParams(task=make_task(task_preset(task)), backend=backend, unroll=unroll)
     keys = jax.random.split(jax.random.key(0), num_envs)
     _, state = jax.jit(jax.vmap(wrappers.reset, in_axes=(0, None)))(keys, params)
     timing, (_, periods) = time_jitted(
@@ -77,6 +86,7 @@ def measure(backend: str, num_envs: int, steps: int, repeats: int, unroll) -> di
     physics = float(periods) * params.substeps
     masked = agent_steps * params.k_max * params.substeps
     return {
+        "task": task,
         "backend": backend,
         "num_envs": num_envs,
         "steps": steps,
@@ -105,7 +115,14 @@ def predict_seconds(rows: list[dict], num_envs: int) -> float:
 
 
 def run_backend(
-    backend: str, sizes, steps: int, repeats: int, max_seconds: float, unroll, budget=None
+    backend: str,
+    sizes,
+    steps: int,
+    repeats: int,
+    max_seconds: float,
+    unroll,
+    budget=None,
+    task: str = "paper",
 ):
     """Every size in increasing order (the first two always run), stopping before a point
     predicted (``predict_seconds``) to take longer than ``max_seconds`` per call, or (with
@@ -119,38 +136,49 @@ def run_backend(
             if predicted > max_seconds and len(rows) > 1:
                 skipped = ", ".join(f"{n:,}" for n in sorted(sizes)[i:])
                 notes.append(
-                    f"{backend}: stopped before {skipped} envs (predicted {predicted:.0f} s "
-                    f"per call > --max-seconds {max_seconds:g})"
+                    f"{task} {backend}: stopped before {skipped} envs (predicted "
+                    f"{predicted:.0f} s per call > --max-seconds {max_seconds:g})"
                 )
                 break
         cost = last["compile_s"] + (repeats + 1) * predicted if rows else 0.0
-        if not budget.allows(f"env {backend} x {num_envs:,} envs", cost):
+        if not budget.allows(f"env {task} {backend} x {num_envs:,} envs", cost):
             break
         try:
-            row = measure(backend, num_envs, steps, repeats, unroll)
+            row = measure(backend, num_envs, steps, repeats, unroll, task)
         except jax.errors.JaxRuntimeError as err:
             if "RESOURCE_EXHAUSTED" not in str(err):
                 raise
-            notes.append(f"{backend}: out of memory at {num_envs:,} envs")
+            notes.append(f"{task} {backend}: out of memory at {num_envs:,} envs")
             break
         rows.append(row)
         print(markdown_table([row], COLUMNS).splitlines()[-1], flush=True)
     return rows, notes
 
 
-def run(backends, sizes, steps: int, repeats: int, max_seconds: float, unroll, budget=None):
-    """Every backend in turn (see ``run_backend``); returns the JSON payload."""
+def run(
+    backends,
+    sizes,
+    steps: int,
+    repeats: int,
+    max_seconds: float,
+    unroll,
+    budget=None,
+    tasks=("paper",),
+):
+    """Every task and backend in turn (see ``run_backend``); returns the JSON payload."""
     budget = budget or Budget()
     info = machine_info()
     print(f"# env throughput on {info['device']} ({info['cpu']}), jax {info['jax']}")
     print(markdown_table([], COLUMNS))
     rows, notes = [], []
-    for backend in backends:
-        backend_rows, backend_notes = run_backend(
-            backend, sizes, steps, repeats, max_seconds, unroll, budget
-        )
-        rows += backend_rows
-        notes += backend_notes
+    for task in tasks:
+        for backend in backends:
+            backend_rows, backend_notes = run_backend(
+                backend, sizes, steps, repeats, max_seconds, unroll, budget, task
+            )
+            rows += backend_rows
+            notes += backend_notes
+    add_paper_ratio(rows)
     notes = budget.skipped + notes
     for note in notes:
         print(f"note: {note}")
@@ -164,10 +192,21 @@ def run(backends, sizes, steps: int, repeats: int, max_seconds: float, unroll, b
             "repeats": repeats,
             "max_seconds": max_seconds,
             "unroll": unroll,
+            "tasks": list(tasks),
         },
         "results": rows,
         "notes": notes,
     }
+
+
+def add_paper_ratio(rows: list[dict]) -> None:
+    """``vs_paper`` of each row: its median time over the paper task's row of the same
+    backend and size (absent without one)."""
+    paper = {(r["backend"], r["num_envs"]): r["median_s"] for r in rows if r["task"] == "paper"}
+    for r in rows:
+        base = paper.get((r["backend"], r["num_envs"]))
+        if base:
+            r["vs_paper"] = r["median_s"] / base
 
 
 def table(payload: dict) -> str:
@@ -179,6 +218,12 @@ def main(argv=None) -> dict:
     parser = base_parser(__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int_list, default=int_list("1,1K,16K,256K,1M"))
     parser.add_argument("--backend", type=str_list, default=["analytic"])
+    parser.add_argument(
+        "--task",
+        type=str_list,
+        default=["paper"],
+        help=f"task presets, comma-separated ({', '.join(TASK_PRESETS)}; default paper)",
+    )
     parser.add_argument("--steps", type=int, default=50, help="agent steps per timed call")
     parser.add_argument(
         "--max-seconds",
@@ -200,8 +245,19 @@ def main(argv=None) -> dict:
         parser.error(f"unknown backend(s) {unknown}; choose from {', '.join(BACKENDS)}")
     if args.steps < 1 or args.repeats < 1:
         parser.error("--steps and --repeats must be >= 1")
+    unknown = sorted(set(args.task) - set(TASK_PRESETS))
+    if unknown:
+        parser.error(f"unknown task(s) {unknown}; choose from {', '.join(TASK_PRESETS)}")
     unroll = {"auto": None, "true": True, "false": False}[args.unroll]
-    payload = run(args.backend, args.sizes, args.steps, args.repeats, args.max_seconds, unroll)
+    payload = run(
+        args.backend,
+        args.sizes,
+        args.steps,
+        args.repeats,
+        args.max_seconds,
+        unroll,
+        tasks=args.task,
+    )
     write_json(args.out, payload)
     return payload
 

@@ -23,6 +23,7 @@ DPI = 130
 STEPS_LABEL = "environment steps per seed (thousands)"
 SUCCESS_COLOUR, FAILURE_COLOUR = "tab:purple", "tab:orange"
 AREA_COLOUR, GOAL_COLOUR, RISK_COLOUR = "tab:blue", "tab:green", "#f4a6c8"
+OBSTACLE_COLOUR = "dimgrey"
 #: Point-estimate ticks: black with a white outline, visible on any bar colour.
 TICK = dict(
     color="black",
@@ -179,12 +180,15 @@ def trajectories_figure(
     path: Path,
     *,
     title: str,
+    obstacles: np.ndarray | None = None,
 ) -> Path:
     """Top (x, y) and side (x, z) views of all trials towards one target.
 
     Args:
         target (3,); positions (trials, T, 3) after each agent step; valid (trials, T)
-        steps before the episode ended; success (trials,).
+        steps before the episode ended; success (trials,); obstacles (trials, count, 3)
+        the cylinders (x, y, radius) m of each trial (obstacles variant), drawn as
+        circles from above and as floor-to-ceiling bands from the side.
     """
     fig = Figure(figsize=(11.0, 5.2), dpi=DPI, layout="constrained")
     top, side = fig.subplots(1, 2)
@@ -198,6 +202,16 @@ def trajectories_figure(
         ax.add_patch(Circle(centre, arena.goal_outer, fill=False, edgecolor=GOAL_COLOUR))
         ax.add_patch(Circle(centre, arena.d_risk, color=RISK_COLOUR, alpha=0.8))
         extent = [lo, hi, centre - arena.goal_outer, centre + arena.goal_outer]
+        for x, y, r in [] if obstacles is None else obstacles.reshape(-1, 3):
+            if abs(x) > 100:  # parked (not placed) cylinders
+                continue
+            if j == 1:
+                ax.add_patch(Circle((x, y), r, color=OBSTACLE_COLOUR, alpha=0.35, linewidth=0))
+            else:
+                height = hi[1] - lo[1]
+                ax.add_patch(
+                    Rectangle((x - r, lo[1]), 2 * r, height, color=OBSTACLE_COLOUR, alpha=0.2)
+                )
         for k in range(positions.shape[0]):
             pts = np.concatenate([arena.start[None], positions[k][valid[k]]])[:, [i, j]]
             colour = SUCCESS_COLOUR if success[k] else FAILURE_COLOUR
@@ -234,6 +248,8 @@ def trajectories_figure(
         Patch(facecolor=RISK_COLOUR, label=f"risk zone (< {arena.d_risk:.2f} m)"),
         Patch(fill=False, edgecolor=AREA_COLOUR, label="flight area"),
     ]
+    if obstacles is not None:
+        handles.append(Patch(facecolor=OBSTACLE_COLOUR, alpha=0.35, label="obstacles"))
     fig.legend(handles=handles, loc="outside right center")
     fig.suptitle(title)
     return _save(fig, path)

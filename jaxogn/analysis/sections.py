@@ -412,6 +412,7 @@ def _trajectories(run: Run, targets, seed: int, out_dir: Path) -> list[tuple[str
             success,
             out_dir / file,
             title=title,
+            obstacles=ep["obstacles"][seed, k].astype(float) if "obstacles" in ep else None,
         )
         files.append((f"Trajectories towards target {k} {where}", file))
     return files
