@@ -144,11 +144,14 @@ def scene_model(
     vehicle: VehicleParams | None = None,
     width: int = 640,
     height: int = 480,
+    obstacles=None,
 ) -> mujoco.MjModel:
     """The vehicle model with a floor, the flight-area box, a mocap target (barrel and
     translucent risk sphere of radius ``task.d_risk``), lights and the ``CAMERAS``;
     the offscreen buffer holds at least ``width`` x ``height`` pixels. ``None``
-    params are the defaults."""
+    params are the defaults. ``obstacles`` (count, 3): cylinders (x, y, radius) m of
+    the obstacles variant, drawn from the floor to the ceiling (visual only: the
+    env's collision test is analytic, ``jaxogn.task.variants``)."""
     task = TaskParams() if task is None else task
     spec = mujoco.MjSpec.from_string(crazyflie_mjcf(vehicle))
     world = spec.worldbody
@@ -181,6 +184,16 @@ def scene_model(
             fromto=np.concatenate([a, b]),
             size=[0.004, 0, 0],
             rgba=[0.9, 0.9, 0.3, 0.8],
+        )
+    for i, (x, y, r) in enumerate([] if obstacles is None else np.asarray(obstacles, float)):
+        if abs(x) > 100:  # parked (not placed)
+            continue
+        world.add_geom(
+            name=f"obstacle{i}",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            pos=[x, y, high[2] / 2],
+            size=[r, high[2] / 2, 0],
+            rgba=[0.35, 0.35, 0.38, 1.0],
         )
     target = world.add_body(name="target", mocap=True, pos=list(centre))
     target.add_geom(
@@ -389,6 +402,7 @@ def render_trajectory(
     camera: str = "chase",
     task: TaskParams | None = None,
     vehicle: VehicleParams | None = None,
+    obstacles=None,
 ) -> Path:
     """Render a flight to ``out_path`` (PNG directory, ``.gif`` or ``.mp4``).
 
@@ -403,6 +417,7 @@ def render_trajectory(
             play in real time at ``fps``. ``None``: one frame per sample.
         camera: one of ``CAMERAS``.
         task, vehicle: arena geometry and vehicle model (``None``: the defaults).
+        obstacles: cylinders (count, 3) (x, y, radius) m, or ``None``.
 
     Returns:
         ``out_path``.
@@ -424,7 +439,7 @@ def render_trajectory(
     output_kind(out_path)
     if dt is not None:
         positions, quats = resample(positions, quats, dt, fps)
-    model = scene_model(task, vehicle, width, height)
+    model = scene_model(task, vehicle, width, height, obstacles)
     context = gl_context(width, height)
     try:
         frames = render_frames(model, positions, quats, target, width, height, camera)
@@ -444,12 +459,14 @@ def episode_from_eval(data, seed: int, target: int, trial: int) -> dict[str, np.
         data: mapping with ``positions`` (S, 24, trials, T, 3) m, ``yaw`` (S, 24,
             trials, T) rad, ``valid`` (S, 24, trials, T) bool, ``targets`` (24, 3) m and
             optionally ``start`` (3,) m (prepended with yaw 0, the task's start
-            heading) and ``times`` (S, 24, trials, T) s.
+            heading), ``times`` (S, 24, trials, T) s and ``obstacles`` (S, 24,
+            trials, count, 3) m.
         seed, target, trial: indices.
 
     Returns:
-        dict with ``positions`` (n, 3), ``yaw`` (n,), ``target`` (3,) and ``times``
-        (n,) or None, over the valid samples (float64).
+        dict with ``positions`` (n, 3), ``yaw`` (n,), ``target`` (3,), ``times``
+        (n,) or None, over the valid samples (float64), and ``obstacles`` (count, 3)
+        or None.
     """
     for key in ("positions", "yaw", "valid", "targets"):
         if key not in data:
@@ -477,4 +494,9 @@ def episode_from_eval(data, seed: int, target: int, trial: int) -> dict[str, np.
         "yaw": yaw,
         "target": np.asarray(data["targets"][target], np.float64),
         "times": times,
+        "obstacles": (
+            np.asarray(data["obstacles"][seed, target, trial], np.float64)
+            if "obstacles" in data
+            else None
+        ),
     }

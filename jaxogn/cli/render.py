@@ -89,6 +89,7 @@ def main(argv=None) -> int:
             height=args.height,
             dt=episode["times"] if episode["times"] is not None else args.dt,
             camera=args.camera,
+            obstacles=episode["obstacles"],
         )
     except ValueError as err:
         print(f"jaxogn render: {err}", file=sys.stderr)
