@@ -464,3 +464,12 @@ def test_config_task_presets_and_one_line_errors():
     assert "\n" not in str(e.value) and "WindParams.speed" in str(e.value)
     with pytest.raises(ConfigError, match="unknown wind field"):
         make_config("td3", "none", "smoke", task={"wind": {"sped": [0, 1]}})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["wind", "moving-target"])
+def test_the_scripted_expert_still_solves_the_moderate_variants(name):
+    from benchmarks.expert_variants import expert_outcomes
+
+    cause, end_time = expert_outcomes(variant_params(name), trials=1, seconds=30.0)
+    assert np.mean(cause == CAUSE["success"]) >= 0.95

@@ -2,7 +2,9 @@
 
 It yaws toward the target and flies to the point at the goal distance ``D_g`` on the
 target's height, on the line from the target to the UAV, with a proportional
-velocity command that slows down on arrival.
+velocity command that slows down on arrival. A moving target's velocity (true, from
+``EnvState.variant``) is fed forward, so the expert keeps pace instead of trailing it
+by ``speed / gain``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ def expert_action(params: EnvParams, state: EnvState, gain=1.5, yaw_gain=2.0) ->
     direction = jnp.where(r > 1e-6, away / jnp.maximum(r, 1e-6), jnp.array([1.0, 0.0]))
     goal = jnp.concatenate([target[:2] + task.d_goal * direction, target[2:]])
     v_world = gain * (goal - pos)
+    if state.variant.target_velocity is not None:
+        v_world = v_world + state.variant.target_velocity
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     v_body = jnp.stack([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])
     bearing = jnp.arctan2(target[1] - pos[1], target[0] - pos[0])
