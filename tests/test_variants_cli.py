@@ -15,9 +15,11 @@ from jaxogn.config import make_config
 from jaxogn.experiment import runner
 
 
-def _one_line_exit_2(capsys, code, *names):
+def _one_line_exit_2(capsys, code, *names, usage=False):
+    """Exit 2 and one line of reason (after argparse's usage lines when ``usage``)."""
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1, err
+    assert code == 2 and (usage or len(err) == 1), err
+    assert err[0].startswith("usage:") if usage else True
     for name in names:
         assert name in err[-1], err
     assert "Traceback" not in err[-1]
@@ -56,7 +58,8 @@ def test_a_paper_run_cannot_be_evaluated_with_the_ranger_inputs(paper_run, capsy
 @pytest.mark.parametrize("command", ["train", "eval"])
 def test_a_bad_task_name_exits_2_with_one_line(paper_run, capsys, command):
     argv = ["train"] if command == "train" else ["eval", str(paper_run)]
-    _one_line_exit_2(capsys, cli.main([*argv, "--task", "gale"]), "--task", "invalid choice")
+    code = cli.main([*argv, "--task", "gale"])
+    _one_line_exit_2(capsys, code, "--task", "invalid choice: 'gale'", usage=True)
 
 
 def test_grid_rejects_a_bad_task_name(capsys):
