@@ -179,6 +179,8 @@ def run(
             rows += backend_rows
             notes += backend_notes
     add_paper_ratio(rows)
+    if len(tasks) > 1:
+        print(markdown_table(rows, COLUMNS))  # again, with the cost over the paper task
     notes = budget.skipped + notes
     for note in notes:
         print(f"note: {note}")
