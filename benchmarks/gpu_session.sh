@@ -14,6 +14,10 @@
 # fast (TD3 and TD3-AmelPredSto, fast preset), ablation (TD3-AmelPredSto sweep:
 # repr_coef x repr_target_sample x repr_min_std, 10 seeds), then the rest of the grid
 # in its priority order. A file SCRATCH/skip_NAME makes the loop pass over step NAME.
+#
+# The device lacks some dependencies: carry wheels (py3.12, manylinux) of distrax,
+# tfp-nightly, dm-tree, gast, decorator, gymnasium, farama-notifications, and for
+# ``grid``'s report rliable and arch 7, installed with ``pip install --target``.
 set -u
 if [ "${1:-}" = --ship ]; then # --ship SCRATCH OUT [WAIT_S]: wait for the session to end
     # (at most WAIT_S seconds), then copy the log and up to 7 packed records not copied yet
@@ -38,9 +42,12 @@ cd "$(dirname "$0")/.."
 CLI="python -m jaxogn.cli.main"
 if [ -n "${SMOKE:-}" ]; then
     PRESET=smoke SEEDS=2 ITERS=20 PSEEDS=2,3 RUN="--steps 1000 --chunk-steps 500 --eval-chunks 2"
+    ABLATION_RUN=""
     FAST_RUN="$RUN"
 else
     PRESET=paper SEEDS=10 ITERS=2000 PSEEDS=5,40,80 RUN="" FAST_RUN=""
+    # 80 runs cost 2.6 ms per iteration on an H100 (4.4x 5 seeds): 90 K steps, not 450 K
+    ABLATION_RUN="--steps 90000 --eval-chunks 5,10"
 fi
 DEFAULT_STEPS=probe,td3,td3-amelpredsto,sac,dqn,fast,ablation,sac-amelpredsto,td3-amelpreddet
 DEFAULT_STEPS+=,sac-amelpreddet,td3-spr,sac-spr,td3-ni,dqn-amelpreddet,dqn-amelpredsto
@@ -113,7 +120,7 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         ;;
     ablation)
         step ablation $CLI train --algo td3 --repr amelpred-sto --preset "$PRESET" \
-            --seeds "$SEEDS" $RUN --out "$S/runs/ablation" --no-progress \
+            --seeds "$SEEDS" $RUN $ABLATION_RUN --out "$S/runs/ablation" --no-progress \
             --sweep "repr_coef=1,0;repr_target_sample=1,0;repr_min_std=1e-5,0.1"
         pack ablation "$S/runs/ablation"
         ;;

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from jaxogn.analysis.report import ReportError
+from jaxogn.analysis.runs import ReportError  # not .report: training needs no rliable
 from jaxogn.cli.flags import (
     EXIT_USAGE,
     add_devices_flag,

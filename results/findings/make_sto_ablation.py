@@ -1,0 +1,127 @@
+"""The AmelPredSto ablation's table and figure, from the checked-in sweep records.
+
+    python results/findings/make_sto_ablation.py     # writes sto_ablation.{csv,png}
+
+Reads ``sto-ablation/<point>/metrics.jsonl`` (one ``jaxogn train --sweep`` run: TD3-
+AmelPredSto, paper preset, 10 seeds per point, 90 000 steps, evaluations after chunks 5
+and 10) and, for reference, the vanilla TD3 record ``results/paper-grid/td3`` (5 seeds).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).parent
+SWEEP = HERE / "sto-ablation"
+TD3 = HERE.parents[0] / "paper-grid" / "td3"
+DIAGNOSTICS = ("repr_sigma_min", "repr_kl", "repr_z_saturated", "critic_loss")
+
+
+def records(run: Path) -> list[dict]:
+    return [json.loads(line) for line in (run / "metrics.jsonl").open()]
+
+
+def bootstrap_ci(x: np.ndarray, reps: int = 5000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile interval of the mean over seeds."""
+    rng = np.random.default_rng(seed)
+    means = rng.choice(x, (reps, len(x))).mean(1)
+    return tuple(np.percentile(means, [2.5, 97.5]))
+
+
+def point_values(name: str) -> dict[str, float]:
+    return dict(part.split("=") for part in name.split(","))
+
+
+def summarise(run: Path) -> dict:
+    recs = records(run)
+    evals = {r["step"]: r for r in recs if r["kind"] == "eval"}
+    chunks = [r for r in recs if r["kind"] == "chunk"]
+    last = chunks[-1]["losses"]
+    sr90 = np.asarray(evals[90_000]["sr"])
+    lo, hi = bootstrap_ci(sr90)
+    has_encoder = "grad_norm_encoder_repr" in last
+    ratio = (
+        np.mean(np.asarray(last["grad_norm_encoder_repr"]) / last["grad_norm_encoder_critic"])
+        if has_encoder
+        else np.nan
+    )
+    return {
+        "seeds": len(sr90),
+        "sr_45k": float(np.mean(evals[45_000]["sr"])),
+        "sr_90k": float(sr90.mean()),
+        "sr_90k_lo": float(lo),
+        "sr_90k_hi": float(hi),
+        "spl_90k": float(np.mean(evals[90_000]["spl"])),
+        "dts_90k": float(np.mean(evals[90_000]["dts"])),
+        **{k: float(np.mean(last[k])) for k in DIAGNOSTICS if k in last},
+        "grad_repr_over_critic": float(ratio),
+        "curves": {
+            k: [float(np.mean(c["losses"][k])) for c in chunks] for k in DIAGNOSTICS if k in last
+        },
+    }
+
+
+def main() -> None:
+    points = {p.name: summarise(p) for p in sorted(SWEEP.iterdir()) if p.is_dir()}
+    td3 = summarise(TD3) if TD3.exists() else None
+    rows = []
+    for name, s in sorted(points.items(), key=lambda kv: -kv[1]["sr_90k"]):
+        v = point_values(name)
+        rows.append({**v, **{k: x for k, x in s.items() if k != "curves"}})
+    with (HERE / "sto_ablation.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+    fig, axes = plt.subplots(1, 4, figsize=(17, 3.8))
+    labels = [
+        f"coef {float(r['repr_coef']):g}\n{'sample' if float(r['repr_target_sample']) else 'mean'}"
+        f"\n>= {float(r['repr_min_std']):g}"
+        for r in rows
+    ]
+    sr = np.array([r["sr_90k"] for r in rows])
+    err = np.array([[r["sr_90k"] - r["sr_90k_lo"], r["sr_90k_hi"] - r["sr_90k"]] for r in rows]).T
+    colors = ["tab:green" if float(r["repr_coef"]) == 0 else "tab:purple" for r in rows]
+    axes[0].bar(range(len(rows)), sr, yerr=err, color=colors, capsize=3)
+    if td3 is not None:
+        axes[0].axhline(td3["sr_90k"], color="k", ls="--", lw=1, label="TD3 (5 seeds)")
+        axes[0].legend(fontsize=8)
+    axes[0].set_xticks(range(len(rows)), labels, fontsize=7)
+    axes[0].set_xlabel("repr_coef, target features, sigma floor", fontsize=8)
+    axes[0].set_ylabel("SR at 90 K steps (10 seeds, 95 % CI)")
+    for ax, key, title in zip(
+        axes[1:],
+        ("repr_sigma_min", "repr_kl", "repr_z_saturated"),
+        ("min sigma of the Sto encoder", "KL (the Sto loss)", "fraction of |z| > 0.99"),
+        strict=True,
+    ):
+        for name, s in points.items():
+            v = point_values(name)
+            if float(v["repr_target_sample"]) != 1.0:
+                continue
+            style = "-" if float(v["repr_coef"]) else ":"
+            ax.plot(
+                np.arange(1, len(s["curves"][key]) + 1) * 9,
+                s["curves"][key],
+                style,
+                label=f"coef {float(v['repr_coef']):g}, min_std {float(v['repr_min_std']):g}",
+            )
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("env steps (K)")
+        if key == "repr_sigma_min":
+            ax.set_yscale("log")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(HERE / "sto_ablation.png", dpi=120)
+
+
+if __name__ == "__main__":
+    main()
