@@ -45,12 +45,20 @@ def test_schedule_falls_back_to_traced_gates_when_unaligned():
     assert schedule(odd_chunk, None) == Schedule(1, (None,), ((None,),))
 
 
-def _run(config, loop):
+#: Pairs whose trained policies also fly the evaluation (one per algorithm: the
+#: evaluation program is the same for both loops, so it only checks that the trained
+#: parameters' small differences stay small in closed loop; compiling it costs CI time).
+EVALUATED = {("td3", "amelpred-sto"), ("sac", "none"), ("dqn", "amelpred-det")}
+
+
+def _run(config, loop, evaluate=True):
     trainer = make_train(config, loop=loop)
     state = trainer.init()
     state, logs = trainer.chunk(state)
-    results = trainer.evaluate(state)
-    episodes = {k: np.mean(results[k]) for k in ("return", "final_distance", "success")}
+    episodes = {}
+    if evaluate:
+        results = trainer.evaluate(state)
+        episodes = {k: np.mean(results[k]) for k in ("return", "final_distance", "success")}
     return jax.device_get((logs, state.seeds.agent)), jax.device_get(episodes)
 
 
@@ -71,9 +79,10 @@ def _assert_close(reference, fused, tol):
 @pytest.mark.parametrize("algo,rep", PAIRS, ids=[f"{a}-{r}" for a, r in PAIRS])
 def test_fused_loop_equals_the_reference_loop(algo, rep):
     config = _config(algo, rep)
+    evaluate = (algo, rep) in EVALUATED
     (ref_train, ref_eval), (fused_train, fused_eval) = (
-        _run(config, "reference"),
-        _run(config, "fused"),
+        _run(config, "reference", evaluate),
+        _run(config, "fused", evaluate),
     )
     # Same arithmetic except where XLA vectorises a reduction differently in the two
     # programs: after 48 updates logs, parameters and optimiser states agree to float32
@@ -89,7 +98,10 @@ def test_fused_loop_equals_the_reference_loop(algo, rep):
 def test_fused_loop_with_an_unaligned_schedule_matches():
     config = _config("td3", "none", learning_starts=97)
     assert make_train(config, loop="fused").schedule.period == 1
-    (ref_train, _), (fused_train, _) = _run(config, "reference"), _run(config, "fused")
+    (ref_train, _), (fused_train, _) = (
+        _run(config, "reference", False),
+        _run(config, "fused", False),
+    )
     _assert_close(ref_train, fused_train, 1e-4)
 
 
