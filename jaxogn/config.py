@@ -16,6 +16,10 @@ from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, OBSERVATIONS, REPRS, Me
 PRESETS = ("paper", "fast", "smoke")
 #: Physics backends of the env (``jaxogn.env`` validates ``EnvParams.backend`` with it).
 BACKENDS = ("analytic", "mjx")
+#: Env families of ``TrainConfig.env``: the OGN task ('ogn'), 'gymnax:<id>' and
+#: 'brax:<name>[@<backend>]' (``jaxogn.training.environments`` builds them), and
+#: 'custom:<name>', a protocol env object passed to ``make_train(config, env=...)``.
+ENV_FAMILIES = ("ogn", "gymnax", "brax", "custom")
 #: What each preset is, for ``--help`` and the README.
 PRESET_HELP = {
     "paper": "the paper's protocol: 1 env per seed, 450 000 steps in 50 chunks, SB3 defaults",
@@ -153,21 +157,26 @@ class TrainConfig:
 
     Attributes:
         agent, repr: sub-configs.
-        observation: 'ts' (target sensors) or 'tc' (target coordinates).
-        backend: physics backend, 'analytic' or 'mjx'.
+        env: 'ogn' (the paper's task), or another protocol env: 'gymnax:<id>' (e.g.
+            'gymnax:Pendulum-v1'), 'brax:<name>[@<backend>]' (e.g.
+            'brax:inverted_pendulum'), 'custom:<name>' (an env object given to
+            ``make_train``); see ``jaxogn.training.environments``.
+        observation: 'ts' (target sensors) or 'tc' (target coordinates) (OGN only).
+        backend: physics backend, 'analytic' or 'mjx' (OGN only).
         task: overrides of ``jaxogn.task.params.TaskParams`` fields (e.g. ``targets`` as a list
-            of (x, y, z) m, ``episode_time``); empty = the paper's task.
+            of (x, y, z) m, ``episode_time``); empty = the paper's task (OGN only).
         num_seeds: seeds trained in parallel (a vmap axis).  seed: base seed.
         total_steps: env transitions per seed.  chunk_steps: transitions per chunk.
         num_envs: parallel envs per seed.  learning_starts: random-action transitions.
         buffer_capacity: replay transitions per seed.
         eval_chunks: chunks (1-based) after which to evaluate.
-        eval_trials: evaluation episodes per target and seed.
+        eval_trials: evaluation episodes per target and seed (OGN), per seed (other envs).
         preset: the preset this config came from (for the record).
     """
 
     agent: AgentConfig = field(default_factory=AgentConfig)
     repr: ReprConfig = field(default_factory=ReprConfig)
+    env: str = "ogn"
     observation: str = "ts"
     backend: str = "analytic"
     task: dict = field(default_factory=dict)
@@ -287,6 +296,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     _choice("representation", r.kind, REPRS)
     _choice("observation", cfg.observation, OBSERVATIONS)
     _choice("backend", cfg.backend, BACKENDS)
+    _check_env(cfg)
     if a.algo == "dqn" and r.kind in CONTINUOUS_ONLY_REPRS:
         raise ConfigError(
             f"representation {r.kind!r} needs continuous actions; "
@@ -337,6 +347,32 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         )
     _check_task(cfg.task)
     return cfg
+
+
+def env_family(env: str) -> tuple[str, str]:
+    """'gymnax:Pendulum-v1' -> ('gymnax', 'Pendulum-v1'); 'ogn' -> ('ogn', '');
+    ``ConfigError`` for anything else."""
+    family, _, name = env.partition(":")
+    if not (env == "ogn" or (family in ENV_FAMILIES[1:] and name)):
+        raise ConfigError(
+            f"unknown env {env!r}; use 'ogn', 'gymnax:<id>' (e.g. gymnax:Pendulum-v1) or "
+            "'brax:<name>' (e.g. brax:inverted_pendulum)"
+        )
+    return family, name
+
+
+def _check_env(cfg: TrainConfig) -> None:
+    """A known env family; the OGN-only fields at their defaults for other envs."""
+    if env_family(cfg.env)[0] == "ogn":
+        return
+    default = TrainConfig()
+    fields = ("observation", "backend", "task")
+    changed = [f for f in fields if getattr(cfg, f) != getattr(default, f)]
+    if changed:
+        raise ConfigError(
+            f"{', '.join(changed)}: options of the OGN env, not of {cfg.env} "
+            "(it has its own observation and dynamics)"
+        )
 
 
 def _require_positive(values: dict) -> None:

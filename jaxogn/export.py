@@ -390,7 +390,13 @@ def export_policy(
     if out.exists() and not force:
         raise ExportError(f"{out} exists; pass --force to overwrite it")
     run_dir, chunk = locate(run_dir_or_checkpoint)
-    seeds = read_config(run_dir / "config.json").num_seeds
+    config = read_config(run_dir / "config.json")
+    if config.env != "ogn":
+        raise ExportError(
+            f"{run_dir}: a {config.env} run; export writes OGN policies (their metadata "
+            "maps observations and actions to the Crazyflie)"
+        )
+    seeds = config.num_seeds
     if not 0 <= seed < seeds:
         raise ExportError(f"seed {seed} is out of range: the run has seeds 0..{seeds - 1}")
     trainer, state, _ = runner.restore(run_dir, chunk, devices=1)

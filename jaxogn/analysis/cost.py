@@ -16,7 +16,7 @@ from jaxogn.agents import make_agent
 from jaxogn.analysis.tables import markdown_table
 from jaxogn.config import TrainConfig, make_config
 from jaxogn.methods import COST_TABLE
-from jaxogn.training.trainer import env_params
+from jaxogn.training.environments import env_params
 
 
 def _count(tree, first_of_twin: bool = False) -> tuple[int, int]:

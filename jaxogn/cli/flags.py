@@ -138,18 +138,25 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
             help="state representation (default %(default)s)",
         )
         p.add_argument(
+            "--env",
+            default="ogn",
+            metavar="ogn|gymnax:ID|brax:NAME",
+            help="environment: the paper's OGN task, or a gymnax or Brax env evaluated by "
+            "its episodic return, e.g. gymnax:Pendulum-v1, brax:inverted_pendulum "
+            "(default %(default)s)",
+        )
+        p.add_argument(
             "--obs",
             choices=OBSERVATIONS,
-            default="ts",
-            help="observation: target sensors (ts) or target coordinates (tc) "
-            "(default %(default)s)",
+            default=None,
+            help="OGN observation: target sensors (ts) or target coordinates (tc) (default ts)",
         )
     p.add_argument("--preset", choices=PRESETS, default="paper", help=preset_help())
     p.add_argument(
         "--backend",
         choices=BACKENDS,
-        default="analytic",
-        help="physics backend (default %(default)s)",
+        default=None,
+        help="OGN physics backend (default analytic)",
     )
     add_run_flags(p, {**RUN_FLAGS, **AGENT_FLAGS})
     p.add_argument("--eval-chunks", default=None, help=eval_chunks_help())
@@ -188,10 +195,19 @@ def run_overrides(args) -> dict:
     }
 
 
-def config_from_args(args, algo: str, repr_kind: str, observation: str):
-    """Resolve a ``TrainConfig`` from parsed flags (raises ConfigError)."""
+#: Flags of the OGN env alone (rejected with another ``--env``).
+OGN_FLAGS = ("obs", "backend")
+
+
+def config_from_args(args, algo: str, repr_kind: str, observation: str | None):
+    """Resolve a ``TrainConfig`` from parsed flags (raises ConfigError, also for an OGN
+    flag given with another ``--env``)."""
     from jaxogn.config import make_config
 
+    env = getattr(args, "env", "ogn")
+    given = [f"--{f}" for f in OGN_FLAGS if getattr(args, f, None) is not None]
+    if env != "ogn" and given:
+        raise ConfigError(f"{' and '.join(given)}: options of the OGN env, not of {env}")
     run = run_overrides(args)
     agent = {
         field: getattr(args, flag)
@@ -206,8 +222,9 @@ def config_from_args(args, algo: str, repr_kind: str, observation: str):
         repr_kind,
         args.preset,
         agent=agent,
-        observation=observation,
-        backend=args.backend,
+        env=env,
+        observation=observation or "ts",
+        backend=args.backend or "analytic",
         **run,
     )
 

@@ -1,6 +1,7 @@
 """Train, evaluate, export and report the jaxogn object-goal navigation agents.
 
     jaxogn train [--algo td3 --repr amelpred-sto --obs ts --preset paper ...]
+    jaxogn train --env gymnax:Pendulum-v1 --algo td3 --repr amelpred-sto --preset smoke
     jaxogn eval RUN_DIR_OR_CHECKPOINT
     jaxogn export RUN_DIR_OR_CHECKPOINT --format onnx|npz --out FILE
     jaxogn grid --preset paper
@@ -37,7 +38,12 @@ from jaxogn.config import ConfigError
 
 
 def default_run_dir(config) -> Path:
-    return Path("runs") / f"{config.method_id.slug}-{config.preset}"
+    """runs/<method>-<preset>, with the env first for other envs than OGN
+    (runs/gymnax-pendulum-v1-td3-amelpredsto-smoke)."""
+    name = f"{config.method_id.slug}-{config.preset}"
+    if config.env != "ogn":
+        name = config.env.lower().replace(":", "-").replace("@", "-") + "-" + name
+    return Path("runs") / name
 
 
 def cmd_train(args) -> int:
@@ -66,7 +72,9 @@ def cmd_train(args) -> int:
         os._exit(EXIT_INTERRUPTED)
     evals = [r for r in records if r["kind"] == "eval"]
     if evals and sweep is None:
-        print(format_eval(config.method, evals[-1]))
+        from jaxogn.training.environments import evaluation_class
+
+        print(format_eval(config.method, evals[-1], evaluation_class(config).headline))
     print(f"run directory: {out}")
     return 0
 
@@ -98,12 +106,14 @@ def interrupted_line(e, out: Path, chunk_steps: int, argv: list[str]) -> str:
     return f"jaxogn train: interrupted: {kept}, {lost}; resume with: {resume_command(argv, out)}"
 
 
-def format_eval(method: str, record: dict) -> str:
+def format_eval(method: str, record: dict, headline) -> str:
+    """One evaluation record as 'METHOD @ step N: SR mean +/- std, ...' over seeds, for
+    the ``(key, label, format)`` fields of the run's ``Evaluation.headline``."""
     import numpy as np
 
     parts = [
-        f"{name} {np.mean(record[key]):.3f} +/- {np.std(record[key]):.3f}"
-        for name, key in (("SR", "sr"), ("SPL", "spl"), ("DTS", "dts"), ("return", "return"))
+        f"{label} {np.mean(record[key]):.3f} +/- {np.std(record[key]):.3f}"
+        for key, label, _ in headline
     ]
     return f"{method} @ step {record['step']}: " + ", ".join(parts)
 
@@ -134,7 +144,7 @@ def cmd_eval(args) -> int:
     results = trainer.evaluate(state)
     step = chunk * trainer.config.chunk_steps
     record = runner.eval_record(trainer, results, chunk, step)
-    print(format_eval(trainer.config.method, record))
+    print(format_eval(trainer.config.method, record, trainer.evaluation.headline))
     if args.out:
         import numpy as np
 

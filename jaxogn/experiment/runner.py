@@ -33,7 +33,6 @@ from jaxogn.experiment.rundir import (
     read_sweep,
 )
 from jaxogn.training import distributed
-from jaxogn.training.evaluate import summarise
 from jaxogn.training.trainer import Trainer, TrainState, combine, make_train
 
 #: Per-step arrays stored at reduced precision (trajectories for figures).
@@ -41,25 +40,25 @@ _HALF = ("positions", "yaw")
 
 
 def eval_arrays(trainer: Trainer, results: dict, step: int) -> dict[str, np.ndarray]:
-    """Evaluation results (seeds, targets, trials, ...) as the npz file's arrays."""
+    """Evaluation results (seeds, targets, trials, ...; other envs: seeds, episodes) as
+    the npz file's arrays, with the evaluation's extras (OGN: targets and start)."""
     out = {k: np.asarray(v, np.float16 if k in _HALF else None) for k, v in results.items()}
-    task = trainer.env.task
-    out.update(
-        targets=np.asarray(task.targets), start=np.asarray(task.start_pos), step=np.asarray(step)
-    )
+    out.update(trainer.evaluation.arrays(trainer.env), step=np.asarray(step))
     return out
 
 
 def eval_record(trainer: Trainer, results: dict, chunk: int, step: int) -> dict:
-    """The metrics.jsonl line of an evaluation (per-seed SR, SPL, DTS, return)."""
-    summary = summarise(results, trainer.env)
+    """The metrics.jsonl line of an evaluation: the evaluation's per-seed summary (OGN:
+    SR, SPL, DTS, return; other envs: return, length)."""
+    summary = trainer.evaluation.summarise(results, trainer.env)
     record = {"kind": "eval", "chunk": chunk, "step": step}
     record.update({k: np.asarray(v).tolist() for k, v in summary.items()})
     return record
 
 
 def chunk_record(trainer: Trainer, logs: dict, chunk: int, seconds: float) -> dict:
-    """The metrics.jsonl line of a chunk (losses and episode stats per seed); ``logs``
+    """The metrics.jsonl line of a chunk (losses and the env's episode stats per
+    seed: return, and for OGN success); ``logs``
     are host arrays (of one sweep point's seeds), ``seconds`` the chunk's wall time
     without compilation. ``steps_per_s`` and ``updates_per_s`` count every real run
     of the compiled program (all sweep points, no padding)."""
@@ -74,8 +73,7 @@ def chunk_record(trainer: Trainer, logs: dict, chunk: int, seconds: float) -> di
         "updates_per_s": updates * trainer.num_runs / seconds,
         "losses": {k: np.asarray(v).tolist() for k, v in logs["losses"].items()},
         "episodes": np.asarray(logs["episodes"]).tolist(),
-        "episode_return": np.asarray(logs["episode_return"]).tolist(),
-        "episode_success": np.asarray(logs["episode_success"]).tolist(),
+        **{m: np.asarray(logs[m]).tolist() for m in trainer.environment.episode_metrics},
     }
 
 
@@ -113,6 +111,7 @@ def run(
     stop_after: int | None = None,
     devices: int | None = None,
     sweep: dict[str, list[float]] | None = None,
+    env: tuple | None = None,
 ) -> tuple[TrainState, list[dict]]:
     """Train ``config`` into ``out_dir`` (see ``jaxogn.experiment.rundir`` for the layout).
 
@@ -127,6 +126,7 @@ def run(
         sweep: hyperparameter -> values (``sweep.parse_sweep``): every point trains
             in the same program into ``out_dir/<label>/``, side by side in
             ``out_dir/sweep.md``.
+        env: (env, params) of a 'custom:<name>' ``config.env`` (see ``make_train``).
 
     Returns:
         (final train state, padding included; the metrics records of this call, each
@@ -138,7 +138,7 @@ def run(
             checkpointed chunk, which ``resume=True`` continues from).
     """
     distributed.initialize_distributed()
-    trainer = make_train(config, sweep=sweep, mesh=distributed.make_mesh(devices))
+    trainer = make_train(config, sweep=sweep, mesh=distributed.make_mesh(devices), env=env)
     writer = distributed.is_writer()
     if sweep is None:
         outputs = [RunDir(out_dir, config, resume=resume, force=force, writer=writer)]
@@ -234,11 +234,11 @@ def run(
                     record = eval_record(trainer, mine, chunk, step)
                     emit(p, record)
                     if writer:
-                        bar.write(
-                            f"[{out.method}] step {step}: SR {np.mean(record['sr']):.2f} "
-                            f"SPL {np.mean(record['spl']):.2f} DTS {np.mean(record['dts']):.3f} "
-                            f"return {np.mean(record['return']):.1f}"
+                        means = " ".join(
+                            f"{label} {np.mean(record[key]):{fmt}}"
+                            for key, label, fmt in trainer.evaluation.headline
                         )
+                        bar.write(f"[{out.method}] step {step}: {means}")
             if chunk % checkpoint_every == 0 or chunk == end:
                 checkpoints.save(chunk, state)
                 saved = chunk

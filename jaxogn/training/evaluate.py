@@ -1,15 +1,22 @@
-"""The paper's evaluation protocol: every target x ``trials`` episodes, in parallel.
+"""Evaluation protocols: the paper's (every target x ``trials`` episodes, in parallel:
+SR, SPL, DTS) for the OGN env, and episodic return for any other protocol env.
 
 All episodes of one policy run as one ``vmap`` inside a ``lax.scan`` over agent steps,
 for a fixed horizon that covers the 60 s limit at the shortest reaction time; an
 episode that ended is frozen (its state, return and metrics stop changing). Trials of
 a target differ by the env key (the random reaction time).
+
+The trainer reaches either through an ``Evaluation`` (``NavigationEvaluation``,
+``ReturnEvaluation``): ``run`` is pure and jittable (one seed's policy), ``summarise``
+gives the metrics.jsonl fields, ``arrays`` the extra arrays of ``eval/step_N.npz``.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -17,6 +24,7 @@ import numpy as np
 
 from jaxogn import env
 from jaxogn.env import EnvParams
+from jaxogn.envs.protocol import Env
 from jaxogn.training import metrics
 
 EPISODE_FIELDS = ("return", "length", "success", "final_distance", "path_length", "cause")
@@ -124,3 +132,107 @@ def summarise(result: dict, params: EnvParams) -> dict[str, np.ndarray]:
     out = {name: np.asarray(jnp.mean(v, axis=-1)) for name, v in per_target.items()}
     out.update({f"{name}_per_target": np.asarray(v) for name, v in per_target.items()})
     return out
+
+
+#: A headline metric: (summary field, label, format), printed after an evaluation.
+Headline = tuple[str, str, str]
+
+
+class Evaluation(Protocol):
+    """The evaluation hook of an env (see the module docstring).
+
+    Attributes:
+        headline: the summary fields printed after an evaluation, in order.
+    """
+
+    headline: tuple[Headline, ...]
+
+    def run(self, params, policy: Callable, key, episodes: int) -> dict: ...
+    def summarise(self, result: dict, params) -> dict[str, np.ndarray]: ...
+    def arrays(self, params) -> dict[str, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class NavigationEvaluation:
+    """The paper's protocol on the OGN env: ``run_episodes`` (``episodes`` trials per
+    target), ``summarise`` (SR, SPL, DTS, return), the targets and start in the npz."""
+
+    headline: ClassVar[tuple[Headline, ...]] = (
+        ("sr", "SR", ".2f"),
+        ("spl", "SPL", ".2f"),
+        ("dts", "DTS", ".3f"),
+        ("return", "return", ".1f"),
+    )
+
+    def run(self, params: EnvParams, policy: Callable, key, episodes: int) -> dict:
+        return run_episodes(params, policy, key, episodes)
+
+    def summarise(self, result: dict, params: EnvParams) -> dict[str, np.ndarray]:
+        return summarise(result, params)
+
+    def arrays(self, params: EnvParams) -> dict[str, np.ndarray]:
+        task = params.task
+        return {"targets": np.asarray(task.targets), "start": np.asarray(task.start_pos)}
+
+
+def episode_returns(env: Env, params, policy: Callable, key, episodes: int, horizon: int) -> dict:
+    """Roll out ``policy`` on ``episodes`` episodes of a protocol env in parallel.
+
+    Args:
+        env, params: the env (``jaxogn.envs.protocol``) and its params.
+        policy: ``obs (E, obs_dim) -> actions (E, ...)`` in the agent's action space.
+        key: PRNG key (initial states and env noise).  horizon: agent steps run, at
+            least the env's episode limit: each episode counts until it first ends.
+
+    Returns:
+        ``return`` (episodes,) float32 and ``length`` (episodes,) int32 of each
+        episode's first ``horizon`` steps.
+    """
+    k_reset, k_steps = jax.random.split(key)
+    obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_reset, episodes), params)
+    step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+
+    def body(carry, key_t):
+        obs, state, done, ret, length = carry
+        obs, state, reward, term, trunc, _ = step(
+            jax.random.split(key_t, episodes), state, policy(obs), params
+        )
+        active = ~done
+        ret = ret + jnp.where(active, reward, 0.0)
+        length = length + active.astype(jnp.int32)
+        return (obs, state, done | term | trunc, ret, length), None
+
+    zeros = jnp.zeros(episodes, bool), jnp.zeros(episodes), jnp.zeros(episodes, jnp.int32)
+    carry, _ = jax.lax.scan(body, (obs, state, *zeros), jax.random.split(k_steps, horizon))
+    return {"return": carry[3], "length": carry[4]}
+
+
+@dataclass(frozen=True, eq=False)
+class ReturnEvaluation:
+    """Episodic return on any protocol env: ``episodes`` deterministic-policy episodes
+    per seed from random initial states (``episode_returns``), their mean return and
+    length.
+
+    Attributes:
+        env: the protocol env.  horizon: agent steps per evaluation (its episode limit).
+    """
+
+    env: Any
+    horizon: int
+    headline: ClassVar[tuple[Headline, ...]] = (
+        ("return", "return", ".1f"),
+        ("length", "length", ".0f"),
+    )
+
+    def run(self, params, policy: Callable, key, episodes: int) -> dict:
+        return episode_returns(self.env, params, policy, key, episodes, self.horizon)
+
+    def summarise(self, result: dict, params) -> dict[str, np.ndarray]:
+        """``return`` and ``length`` (...,), means over the last (episode) axis."""
+        return {
+            "return": np.asarray(jnp.mean(result["return"], axis=-1)),
+            "length": np.asarray(jnp.mean(result["length"].astype(jnp.float32), axis=-1)),
+        }
+
+    def arrays(self, params) -> dict[str, np.ndarray]:
+        return {}

@@ -14,6 +14,11 @@ seed's replay buffer, run the hard-target hook (DQN), and, when due, ``gradient_
 updates. Seeds are a ``vmap`` axis of the state; the iteration counter is unbatched and
 shared.
 
+The env is any protocol env (``jaxogn.envs.protocol``: the OGN task, gymnax, Brax;
+``config.env``, built by ``jaxogn.training.environments.make_env``); the trainer uses
+only its ``reset``/``step``, its specs and its evaluation hook (the OGN protocol's SR,
+SPL and DTS, or episodic return).
+
 Two loop structures compute the same thing (``make_train(..., loop=...)``):
 
 - ``fused`` (accelerators): no conditional inside an iteration. The scan body is a
@@ -38,6 +43,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -48,12 +54,10 @@ from jaxogn import replay
 from jaxogn.agents import Agent, AgentState, make_agent
 from jaxogn.agents.base import select
 from jaxogn.config import TrainConfig
-from jaxogn.env import EnvParams
-from jaxogn.envs import wrappers
-from jaxogn.envs.wrappers import AutoResetState
-from jaxogn.task.params import make_task
+from jaxogn.envs.protocol import AutoResetState, Env
 from jaxogn.training import distributed
-from jaxogn.training.evaluate import run_episodes
+from jaxogn.training.environments import make_env
+from jaxogn.training.evaluate import Evaluation
 from jaxogn.training.layout import RunLayout
 from jaxogn.training.sweep import expand as sweep_points
 
@@ -83,23 +87,6 @@ class TrainState:
 
     seeds: SeedState
     iteration: jnp.ndarray
-
-
-def env_params(config: TrainConfig) -> EnvParams:
-    """The env of a run: observation, backend, action type and targets."""
-    return EnvParams(
-        task=make_task(config.task),
-        observation=config.observation,
-        backend=config.backend,
-        action_type="discrete" if config.method_id.discrete else "continuous",
-        rollout="pallas" if _pallas_rollout(config) else "jax",
-    )
-
-
-def _pallas_rollout(config: TrainConfig) -> bool:
-    """The agent step's physics as one Pallas kernel: on accelerators with the analytic
-    backend (measured 13x faster per agent step on an H200; see BENCHMARKS.md)."""
-    return jax.default_backend() != "cpu" and config.backend == "analytic"
 
 
 def first_update(config: TrainConfig) -> int:
@@ -167,16 +154,16 @@ def _masked_sum(values, mask, axis=0):
 
 def combine(block_sums: list[dict]) -> dict:
     """A chunk's logs from its blocks' sums (host or device arrays): masked means of
-    the losses over updating iterations and of the episode stats over finished
-    episodes, and the episode count."""
+    the losses over updating iterations and of the episode stats (the env's
+    ``episode_metrics``, 'episode_*') over finished episodes, and the episode count."""
     total = jax.tree.map(lambda *x: sum(x[1:], x[0]), *block_sums)
     updated = jnp.maximum(total["updated"], 1.0)
     done = jnp.maximum(total["episodes"], 1.0)
+    episode = {k: v / done for k, v in total.items() if k.startswith("episode_")}
     return {
         "losses": jax.tree.map(lambda x: x / updated, total["losses"]),
         "episodes": total["episodes"],
-        "episode_return": total["episode_return"] / done,
-        "episode_success": total["episode_success"] / done,
+        **episode,
     }
 
 
@@ -186,18 +173,23 @@ class Trainer:
 
     Attributes:
         config: the configuration (``num_seeds`` seeds per sweep point).
-        env, agent: built from it (static).
+        env: the env's params (the OGN env's ``EnvParams``; a gymnax env's params).
+        agent: built from the config (static).
         layout: the run axis (sweep points x seeds, padding, mesh).
         loop: 'fused' or 'reference' (see module docstring).
         block_iterations: env iterations per compiled block (divides a chunk).
+        environment: the protocol env that ``env`` parametrises (static).
+        evaluation: its evaluation hook (``jaxogn.training.evaluate.Evaluation``).
     """
 
     config: TrainConfig
-    env: EnvParams
+    env: Any
     agent: Agent
     layout: RunLayout
     loop: str
     block_iterations: int
+    environment: Env
+    evaluation: Evaluation
 
     # ---- the run axis (``layout``) -----------------------------------------------------
     @property
@@ -242,7 +234,7 @@ class Trainer:
         ``HPARAMS`` (default: the config's)."""
         k_agent, k_env, k_run = jax.random.split(key, 3)
         agent = self.agent.init(k_agent, hparams)
-        obs, env_state = jax.vmap(wrappers.reset, in_axes=(0, None))(
+        obs, env_state = jax.vmap(self.environment.reset, in_axes=(0, None))(
             jax.random.split(k_env, self.config.num_envs), self.env
         )
         example = self._transition(
@@ -274,10 +266,10 @@ class Trainer:
         }
 
     def _random_actions(self, key):
-        n = self.config.num_envs
-        if self.env.discrete:
-            return jax.random.randint(key, (n,), 0, self.env.action_dim)
-        return jax.random.uniform(key, (n, self.env.action_dim), minval=-1.0, maxval=1.0)
+        n, action = self.config.num_envs, self.environment.action
+        if action.discrete:
+            return jax.random.randint(key, (n,), 0, action.dim)
+        return jax.random.uniform(key, (n, action.dim), minval=-1.0, maxval=1.0)
 
     def _update(self, agent: AgentState, buffer, key, iteration, actor_due):
         """``gradient_steps`` updates on fresh batches; returns mean metrics.
@@ -320,19 +312,14 @@ class Trainer:
             jnp.where(warm, random(), policy()) if fused else jax.lax.cond(warm, random, policy)
         )
         obs, env_state, reward, term, trunc, info = jax.vmap(
-            wrappers.step, in_axes=(0, 0, 0, None)
+            self.environment.step, in_axes=(0, 0, 0, None)
         )(jax.random.split(k_env, cfg.num_envs), seed.env, actions, self.env)
         buffer = replay.add(
             seed.buffer,
             self._transition(seed.obs, actions, reward, info["final_observation"], term),
         )
         agent = self.agent.on_iteration(seed.agent, iteration)
-        done = term | trunc
-        out = {
-            "done": done,
-            "episode_return": info["episode_return"],
-            "episode_success": info["episode_success"],
-        }
+        out = {"done": term | trunc, **{m: info[m] for m in self.environment.episode_metrics}}
         seed = SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=key)
         return seed, k_upd, out
 
@@ -382,7 +369,8 @@ class Trainer:
     def _block(self, state: TrainState):
         """``block_iterations`` env iterations of every run; returns the new state and
         the block's log sums (per run): loss sums over updating iterations and their
-        count, finished episodes and their summed return and success."""
+        count, finished episodes and the sums of the env's ``episode_metrics`` (OGN:
+        return and success) over them."""
         TRACE_COUNTS["chunk"] += 1
         n = self.block_iterations
         if self.loop == "fused":
@@ -401,10 +389,10 @@ class Trainer:
             "losses": jax.tree.map(lambda x: _masked_sum(x, updated), out["losses"]),
             "updated": jnp.sum(updated, axis=0, dtype=jnp.float32),
             "episodes": jnp.sum(done, axis=(0, 2)).astype(jnp.float32),
-            "episode_return": _masked_sum(out["episode_return"], done, (0, 2)),
-            "episode_success": _masked_sum(
-                out["episode_success"].astype(jnp.float32), done, (0, 2)
-            ),
+            **{
+                m: _masked_sum(out[m].astype(jnp.float32), done, (0, 2))
+                for m in self.environment.episode_metrics
+            },
         }
         return TrainState(seeds=seeds, iteration=state.iteration + n), self.layout.real(sums)
 
@@ -434,7 +422,7 @@ class Trainer:
                 return self.agent.act(seed.agent, obs, jax.random.PRNGKey(0), 1.0, False)
 
             key = jax.random.fold_in(seed.key, state.iteration)
-            return run_episodes(self.env, policy, key, self.config.eval_trials)
+            return self.evaluation.run(self.env, policy, key, self.config.eval_trials)
 
         return self.layout.real(jax.vmap(one)(state.seeds))
 
@@ -500,6 +488,7 @@ def make_train(
     mesh: Mesh | None = None,
     loop: str = "auto",
     block_iterations: int | None = None,
+    env: tuple[Env, Any] | None = None,
 ) -> Trainer:
     """Validate ``config`` (and every point of ``sweep``, see ``jaxogn.training.sweep``)
     and build the trainer (no compilation happens here).
@@ -512,13 +501,15 @@ def make_train(
             CPU, where skipping gated work is what saves time).
         block_iterations: env iterations per compiled block (a whole number of the
             fused loop's periods dividing a chunk); default ``default_block``.
+        env: (env, params) of a 'custom:<name>' ``config.env``: any protocol env
+            (``jaxogn.envs.protocol``) with a ``max_episode_steps``.
     """
     if loop not in LOOPS:
         raise ValueError(f"unknown loop {loop!r}; choose one of {', '.join(LOOPS)}")
     points = sweep_points(config, sweep)
-    params = env_params(config)
+    environment, params, evaluation = make_env(config, env)
     agent = make_agent(
-        config.agent, config.repr, params.obs_dim, params.action_dim, config.num_envs
+        config.agent, config.repr, environment.obs_dim, environment.action.dim, config.num_envs
     )
     mesh = distributed.default_mesh() if mesh is None else mesh
     backend = mesh.devices.flat[0].platform
@@ -533,5 +524,12 @@ def make_train(
         )
     layout = RunLayout(points=points, num_seeds=config.num_seeds, mesh=mesh)
     return Trainer(
-        config=config, env=params, agent=agent, layout=layout, loop=loop, block_iterations=block
+        config=config,
+        env=params,
+        agent=agent,
+        layout=layout,
+        loop=loop,
+        block_iterations=block,
+        environment=environment,
+        evaluation=evaluation,
     )
