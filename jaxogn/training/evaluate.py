@@ -24,7 +24,7 @@ import numpy as np
 
 from jaxogn import env
 from jaxogn.env import EnvParams
-from jaxogn.envs.protocol import Env
+from jaxogn.envs.protocol import ActionSpec, Env
 from jaxogn.training import metrics
 
 EPISODE_FIELDS = ("return", "length", "success", "final_distance", "path_length", "cause")
@@ -180,9 +180,11 @@ def episode_returns(env: Env, params, policy: Callable, key, episodes: int, hori
 
     Args:
         env, params: the env (``jaxogn.envs.protocol``) and its params.
-        policy: ``obs (E, obs_dim) -> actions (E, ...)`` in the agent's action space.
-        key: PRNG key (initial states and env noise).  horizon: agent steps run, at
-            least the env's episode limit: each episode counts until it first ends.
+        policy: ``(obs (E, obs_dim), key) -> actions (E, ...)`` in the agent's action
+            space (a fresh key per step; a deterministic policy ignores it).
+        key: PRNG key (initial states, env noise, the policy's keys).  horizon: agent
+            steps run, at least the env's episode limit: each episode counts until it
+            first ends.
 
     Returns:
         ``return`` (episodes,) float32 and ``length`` (episodes,) int32 of each
@@ -194,8 +196,9 @@ def episode_returns(env: Env, params, policy: Callable, key, episodes: int, hori
 
     def body(carry, key_t):
         obs, state, done, ret, length = carry
+        k_policy, k_env = jax.random.split(key_t)
         obs, state, reward, term, trunc, _ = step(
-            jax.random.split(key_t, episodes), state, policy(obs), params
+            jax.random.split(k_env, episodes), state, policy(obs, k_policy), params
         )
         active = ~done
         ret = ret + jnp.where(active, reward, 0.0)
@@ -205,6 +208,20 @@ def episode_returns(env: Env, params, policy: Callable, key, episodes: int, hori
     zeros = jnp.zeros(episodes, bool), jnp.zeros(episodes), jnp.zeros(episodes, jnp.int32)
     carry, _ = jax.lax.scan(body, (obs, state, *zeros), jax.random.split(k_steps, horizon))
     return {"return": carry[3], "length": carry[4]}
+
+
+def random_policy(action: ActionSpec) -> Callable:
+    """The uniform random policy of an action space, ``(obs, key) -> actions`` for
+    ``episode_returns``: uniform in the agent's [-1, 1] box, or uniform indices (the
+    baseline a learner must beat, and the trainer's actions before learning starts)."""
+
+    def policy(obs, key):
+        n = obs.shape[0]
+        if action.discrete:
+            return jax.random.randint(key, (n,), 0, action.dim)
+        return jax.random.uniform(key, (n, action.dim), minval=-1.0, maxval=1.0)
+
+    return policy
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,7 +242,9 @@ class ReturnEvaluation:
     )
 
     def run(self, params, policy: Callable, key, episodes: int) -> dict:
-        return episode_returns(self.env, params, policy, key, episodes, self.horizon)
+        """``episodes`` episodes of ``policy``, ``obs -> actions`` (deterministic)."""
+        act = lambda obs, _: policy(obs)
+        return episode_returns(self.env, params, act, key, episodes, self.horizon)
 
     def summarise(self, result: dict, params) -> dict[str, np.ndarray]:
         """``return`` and ``length`` (...,), means over the last (episode) axis."""

@@ -57,7 +57,7 @@ from jaxogn.config import TrainConfig
 from jaxogn.envs.protocol import AutoResetState, Env
 from jaxogn.training import distributed
 from jaxogn.training.environments import make_env
-from jaxogn.training.evaluate import Evaluation
+from jaxogn.training.evaluate import Evaluation, random_policy
 from jaxogn.training.layout import RunLayout
 from jaxogn.training.sweep import expand as sweep_points
 
@@ -238,7 +238,7 @@ class Trainer:
             jax.random.split(k_env, self.config.num_envs), self.env
         )
         example = self._transition(
-            obs[0], self._random_actions(k_run)[0], jnp.zeros(()), obs[0], jnp.zeros((), bool)
+            obs[0], self._random_policy(obs, k_run)[0], jnp.zeros(()), obs[0], jnp.zeros((), bool)
         )
         buffer = replay.init(self.config.buffer_capacity, example)
         return SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=k_run)
@@ -264,12 +264,6 @@ class Trainer:
             "next_obs": next_obs,
             "terminated": terminated,
         }
-
-    def _random_actions(self, key):
-        n, action = self.config.num_envs, self.environment.action
-        if action.discrete:
-            return jax.random.randint(key, (n,), 0, action.dim)
-        return jax.random.uniform(key, (n, action.dim), minval=-1.0, maxval=1.0)
 
     def _update(self, agent: AgentState, buffer, key, iteration, actor_due):
         """``gradient_steps`` updates on fresh batches; returns mean metrics.
@@ -306,7 +300,7 @@ class Trainer:
         key, k_act, k_env, k_upd = jax.random.split(seed.key, 4)
         progress = iteration * cfg.num_envs / cfg.total_steps
         warm = iteration * cfg.num_envs < cfg.learning_starts
-        random = lambda: self._random_actions(k_act)
+        random = lambda: self._random_policy(seed.obs, k_act)
         policy = lambda: self.agent.act(seed.agent, seed.obs, k_act, progress, True)
         actions = (
             jnp.where(warm, random(), policy()) if fused else jax.lax.cond(warm, random, policy)
@@ -359,6 +353,11 @@ class Trainer:
                 logs = select(learn, logs, zeros)
             outs.append({**out, "updated": learn, "losses": logs})
         return seed, jax.tree.map(lambda *x: jnp.stack(x), *outs)
+
+    @cached_property
+    def _random_policy(self):
+        """Uniform random actions of the env's action space, ``(obs, key) -> actions``."""
+        return random_policy(self.environment.action)
 
     @cached_property
     def schedule(self) -> Schedule:
