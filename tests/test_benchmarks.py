@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from benchmarks import __main__ as suite
-from benchmarks import peers, policy_latency, train_throughput
+from benchmarks import other_envs, peers, policy_latency, train_throughput
 from benchmarks.common import Budget
 from benchmarks.env_throughput import predict_seconds
 from jaxogn.export import numpy_policy
@@ -227,3 +227,17 @@ def test_env_time_prediction_uses_marginal_cost():
     # noise that makes the bigger call faster never predicts less than the last time
     faster = [{"num_envs": 1, "median_s": 0.3}, {"num_envs": 1001, "median_s": 0.2}]
     assert predict_seconds(faster, 10_001) == pytest.approx(0.2)
+
+
+@pytest.mark.slow
+def test_other_envs_quick_writes_curves_and_wall_time(tmp_path):
+    pytest.importorskip("gymnax")
+    out = tmp_path / "other.json"
+    payload = other_envs.main(["--quick", "--methods", "td3:amelpred-sto", "--out", str(out)])
+    assert json.loads(out.read_text())["config"] == payload["config"]
+    assert set(payload["machine"]) >= MACHINE_KEYS and payload["random_policy"]["episodes"] == 4
+    (row,) = payload["results"]
+    assert row["method"] == "TD3-AmelPredSto" and row["wall_s"] > 0 and row["compile_s"] > 0
+    curve = row["curve"]
+    assert curve["step"] == [200, 400] and np.shape(curve["eval_return"]) == (2, 2)
+    assert curve["eval_length"] == [[200.0, 200.0]] * 2
