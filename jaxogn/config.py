@@ -355,8 +355,9 @@ def env_family(env: str) -> tuple[str, str]:
     family, _, name = env.partition(":")
     if not (env == "ogn" or (family in ENV_FAMILIES[1:] and name)):
         raise ConfigError(
-            f"unknown env {env!r}; use 'ogn', 'gymnax:<id>' (e.g. gymnax:Pendulum-v1) or "
-            "'brax:<name>' (e.g. brax:inverted_pendulum)"
+            f"unknown env {env!r}; use 'ogn', 'gymnax:<id>' (e.g. gymnax:Pendulum-v1), "
+            "'brax:<name>' (e.g. brax:inverted_pendulum) or 'custom:<name>' (an env object "
+            "passed to make_train)"
         )
     return family, name
 
