@@ -227,6 +227,8 @@ def test_cli_trains_a_gymnax_env_into_a_run_directory(tmp_path, capsys):
     assert ", length 200.000 +/- 0.000" in capsys.readouterr().out
     assert cli.main(["export", str(out), "--format", "npz", "--out", str(tmp_path / "p")]) == 2
     assert "export writes OGN policies" in capsys.readouterr().err
+    assert cli.main(["report", str(out), "--out", str(tmp_path / "report")]) == 2
+    assert "the report compares OGN runs" in capsys.readouterr().err
     assert cli.default_run_dir(make_config("td3", "amelpred-sto", "smoke", env=PENDULUM)).name == (
         "gymnax-pendulum-v1-td3-amelpredsto-smoke"
     )

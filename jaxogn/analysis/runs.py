@@ -64,6 +64,11 @@ def load_run(path: Path) -> Run:
     config = _read_json(path / "config.json")
     if not isinstance(config, dict) or not isinstance(config.get("method"), str):
         raise ReportError(f"{path / 'config.json'} has no 'method' name")
+    if config.get("env", "ogn") != "ogn":
+        raise ReportError(
+            f"{path} is a {config['env']} run; the report compares OGN runs (SR, SPL, DTS): "
+            "its metrics.jsonl holds the evaluation returns"
+        )
     files = sorted((path / "eval").glob("step_*.npz"))
     if not files:
         raise ReportError(f"{path} has no evaluation files eval/step_<N>.npz")
