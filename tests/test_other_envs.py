@@ -207,6 +207,26 @@ def test_a_custom_env_trains_and_evaluates_by_episodic_return():
     assert summary["return"].shape == (2,)
 
 
+def test_dqn_trains_on_a_discrete_gymnax_env():
+    cfg = make_config(
+        "dqn",
+        "amelpred-sto",
+        "smoke",
+        env="gymnax:CartPole-v1",
+        total_steps=400,
+        chunk_steps=200,
+        learning_starts=100,
+        eval_chunks=(2,),
+        eval_trials=3,
+    )
+    trainer = make_train(cfg)
+    assert trainer.environment.action == ActionSpec("discrete", 2)
+    _, logs, evals = jax.jit(trainer.train)()
+    assert np.all(logs["episodes"] > 0) and list(logs["updates"]) == [25, 50]
+    # CartPole pays 1 per step: every evaluation episode returns its length.
+    np.testing.assert_array_equal(evals[0]["return"], evals[0]["length"])
+
+
 # ---- the command line --------------------------------------------------------------------
 def test_cli_trains_a_gymnax_env_into_a_run_directory(tmp_path, capsys):
     out = tmp_path / "run"
