@@ -13,7 +13,9 @@
 # env, seeds 5/40/80), then td3, td3-amelpredsto, sac, dqn (grid records, 10 seeds),
 # fast (TD3 and TD3-AmelPredSto, fast preset), ablation (TD3-AmelPredSto sweep:
 # repr_coef x repr_target_sample x repr_min_std, 10 seeds), then the rest of the grid
-# in its priority order. A file SCRATCH/skip_NAME makes the loop pass over step NAME.
+# in its priority order, then robustness (the fast runs evaluated under the task
+# variants), variants (trained on each) and other-envs (Brax). A file SCRATCH/skip_NAME
+# makes the loop pass over step NAME.
 #
 # The device lacks some dependencies: carry wheels (py3.12, manylinux) of distrax,
 # tfp-nightly, dm-tree, gast, decorator, gymnasium, farama-notifications, and for
@@ -51,7 +53,7 @@ else
 fi
 DEFAULT_STEPS=probe,td3,td3-amelpredsto,sac,dqn,fast,ablation,sac-amelpredsto,td3-amelpreddet
 DEFAULT_STEPS+=,sac-amelpreddet,td3-spr,sac-spr,td3-ni,dqn-amelpreddet,dqn-amelpredsto
-DEFAULT_STEPS+=,td3-tc,sac-tc,dqn-tc
+DEFAULT_STEPS+=,td3-tc,sac-tc,dqn-tc,robustness,variants,other-envs
 
 log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
 step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
@@ -131,6 +133,30 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
                 --out "$S/runs/fast-${m/:/-}" --no-progress
             pack "fast-${m/:/-}" "$S/runs/fast-${m/:/-}"
         done
+        ;;
+    robustness) # the fast-preset paper runs (step fast) flown under each variant
+        for m in td3-none td3-amelpred-sto; do
+            for t in wind moving-target randomised; do
+                step "robust-$m-$t" $CLI eval "$S/runs/fast-$m" --task "$t" \
+                    --out "$S/runs/robust-$m-$t.npz"
+            done
+        done
+        tar czf "$S/packed/.robustness.part" -C "$S" $(cd "$S" && ls logs/robust-*.log)
+        mv "$S/packed/.robustness.part" "$S/packed/robustness.tgz"
+        ;;
+    variants) # TD3 and TD3-AmelPredSto trained on each variant (fast preset)
+        for t in wind moving-target obstacles randomised; do
+            for m in td3:none td3:amelpred-sto; do
+                n="variant-$t-${m/:/-}"
+                step "$n" $CLI train --algo "${m%%:*}" --repr "${m##*:}" --task "$t" \
+                    --preset "$([ -n "${SMOKE:-}" ] && echo smoke || echo fast)" $FAST_RUN \
+                    --out "$S/runs/$n" --no-progress
+                pack "$n" "$S/runs/$n"
+            done
+        done
+        ;;
+    other-envs) # needs brax (+ mujoco, mujoco-mjx) wheels on the device
+        step other-envs python -m benchmarks.other_envs --out "$S/json/other_envs.json"
         ;;
     *)
         step "$s" $CLI grid --preset "$PRESET" --seeds "$SEEDS" $RUN --only "$s" \
