@@ -178,7 +178,8 @@ def test_tables_have_expected_rows_and_columns(built):
     header, rows = read_csv(out / "tables" / "navigation.csv")
     assert len(header) == 2 + 8 and len(rows) == 3 * len(STEPS)
     header, rows = read_csv(out / "tables" / "causes.csv")
-    assert header[0] == "method" and len(header) == 8 and len(rows) == 3
+    causes = ["running", "success", "flipped", "outside", "risk", "stalled", "time_limit"]
+    assert header == ["method", *causes, "collision"] and len(rows) == 3
     for r in rows:  # synthetic causes: success (1) or outside (3) only
         fractions = [float(v) for v in r[1:]]
         assert sum(fractions) == pytest.approx(1.0)
