@@ -19,7 +19,8 @@
 #
 # The device lacks some dependencies: carry wheels (py3.12, manylinux) of distrax,
 # tfp-nightly, dm-tree, gast, decorator, gymnasium, farama-notifications, and for
-# ``grid``'s report rliable and arch 7, installed with ``pip install --target``.
+# ``grid``'s report rliable 1.2 (an sdist only: ``pip wheel --no-deps`` it) and arch 7,
+# installed with ``pip install --target``.
 set -u
 if [ "${1:-}" = --ship ]; then # --ship SCRATCH OUT [WAIT_S]: wait for the session to end
     # (at most WAIT_S seconds), then copy the log and up to 7 packed records not copied yet
