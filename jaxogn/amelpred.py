@@ -73,17 +73,21 @@ class AmelPredSto(LatentRepresentation):
             "projection": (GaussianHead(c.latent_dim), c.latent_dim),
         }
 
-    def _knobs(self, hparams: dict | None) -> tuple:
-        """(min_std, target_sample weight in {0, 1}): the run's ``repr_min_std`` and
-        ``repr_target_sample`` (traced in a sweep), else the config's."""
-        if hparams is None:
-            return self.config.min_std, float(self.config.target_sample)
-        return hparams["repr_min_std"], hparams["repr_target_sample"]
+    def _min_std(self, hparams: dict | None):
+        """sigma's floor: the run's ``repr_min_std`` (traced in a sweep), else the config's."""
+        return self.config.min_std if hparams is None else hparams["repr_min_std"]
+
+    def _sample_weight(self, hparams: dict | None):
+        """1 (targets are samples) or 0 (the mean): the run's ``repr_target_sample``
+        (traced in a sweep), else the config's ``target_sample``."""
+        return (
+            float(self.config.target_sample) if hparams is None else hparams["repr_target_sample"]
+        )
 
     def _distribution(self, params, obs, hparams=None, name="encoder"):
         """(mu, sigma) of module ``name`` (the encoder, or the projection) at ``obs``."""
         mu, scale = self._apply(name, params, obs)
-        return mu, scale + self._knobs(hparams)[0]
+        return mu, scale + self._min_std(hparams)
 
     def _embed(self, params, obs, key, hparams=None):
         mu, sigma = self._distribution(params, obs, hparams)
@@ -95,7 +99,7 @@ class AmelPredSto(LatentRepresentation):
         ``target_sample``; deterministic without a key."""
         mu, sigma = self._distribution(target, self._check_obs(obs, "obs"), hparams)
         if key is not None:
-            mu = gaussian_sample(mu, self._knobs(hparams)[1] * sigma, key)
+            mu = gaussian_sample(mu, self._sample_weight(hparams) * sigma, key)
         return jax.lax.stop_gradient(jnp.tanh(mu))
 
     def _forward(self, online, target, obs, action, next_obs, key, hparams=None):

@@ -40,6 +40,12 @@ def _small(kind, **kw):
     )
 
 
+def _small_agent(algo, representation: ReprConfig, action_dim: int):
+    """A one-env agent with 16-unit nets and the test batch, composing ``representation``."""
+    cfg = dataclasses.replace(AgentConfig.defaults(algo, True), hidden=(16,), batch_size=BATCH)
+    return make_agent(cfg, representation, OBS, action_dim, 1)
+
+
 def _equal(a, b):
     return all(
         np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
@@ -48,8 +54,7 @@ def _equal(a, b):
 
 @pytest.mark.parametrize("kind", ["amelpred-det", "amelpred-sto"])
 def test_dqn_target_encoder_is_one_snapshot_with_the_target_q(kind):
-    cfg = dataclasses.replace(AgentConfig.defaults("dqn", True), hidden=(16,), batch_size=BATCH)
-    agent = make_agent(cfg, _small(kind), OBS, 9, 1)
+    agent = _small_agent("dqn", _small(kind), 9)
     every = 10
     agent = dataclasses.replace(agent, algo=dataclasses.replace(agent.algo, target_every=every))
     state = agent.init(jax.random.PRNGKey(0))
@@ -71,8 +76,7 @@ def test_dqn_target_encoder_is_one_snapshot_with_the_target_q(kind):
 
 
 def test_td3_target_encoder_still_follows_by_polyak():
-    cfg = dataclasses.replace(AgentConfig.defaults("td3", True), hidden=(16,), batch_size=BATCH)
-    agent = make_agent(cfg, _small("amelpred-det"), OBS, 4, 1)
+    agent = _small_agent("td3", _small("amelpred-det"), 4)
     state = agent.init(jax.random.PRNGKey(0))
     new, _ = jax.jit(agent.update)(
         state, _batch(jax.random.PRNGKey(1), False), jax.random.PRNGKey(2), 0
@@ -147,8 +151,7 @@ def test_sto_knobs_from_the_run_hparams_equal_the_config_they_stand_for():
 
 
 def test_sto_update_logs_the_diagnostics():
-    cfg = dataclasses.replace(AgentConfig.defaults("td3", True), hidden=(16,), batch_size=BATCH)
-    agent = make_agent(cfg, _small("amelpred-sto"), OBS, 4, 1)
+    agent = _small_agent("td3", _small("amelpred-sto"), 4)
     state = agent.init(jax.random.PRNGKey(0))
     _, m = jax.jit(agent.update)(
         state, _batch(jax.random.PRNGKey(1), False), jax.random.PRNGKey(2), 1
@@ -171,8 +174,7 @@ def test_sto_update_logs_the_diagnostics():
 
 def test_joint_gradient_is_the_sum_of_the_two_losses_gradients():
     """The two pulled-back gradients add up to the gradient of the joint loss."""
-    cfg = dataclasses.replace(AgentConfig.defaults("sac", True), hidden=(16,), batch_size=BATCH)
-    agent = make_agent(cfg, _small("amelpred-det", coef=0.7), OBS, 4, 1)
+    agent = _small_agent("sac", _small("amelpred-det", coef=0.7), 4)
     state = agent.init(jax.random.PRNGKey(0))
     batch = _batch(jax.random.PRNGKey(1), False)
 
