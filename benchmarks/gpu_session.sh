@@ -9,10 +9,14 @@
 #   SMOKE=1 benchmarks/gpu_session.sh /tmp/gpu    # the same commands at smoke size (CPU)
 #   benchmarks/gpu_session.sh --ship /tmp/gpu "$OUT" 540   # a later call: collect
 #
+# SEEDS (default 10) sets the seeds of every step; GRID_SEEDS, if set, those of the grid
+# steps alone.
+#
 # Steps (STEPS overrides, comma-separated): probe (command buffers on/off, the env at 1
 # env, seeds 5/40/80), then td3, td3-amelpredsto, sac, dqn (grid records, 10 seeds),
 # fast (TD3 and TD3-AmelPredSto, fast preset), ablation (TD3-AmelPredSto sweep:
-# repr_coef x repr_target_sample x repr_min_std, 10 seeds), then the rest of the grid
+# repr_coef x repr_target_sample x repr_min_std, 10 seeds), ablation-b128 (repr_coef at
+# batch 128), then the rest of the grid
 # in its priority order, then robustness (the fast runs evaluated under the task
 # variants), variants (trained on each) and other-envs (Brax). A file SCRATCH/skip_NAME
 # makes the loop pass over step NAME.
@@ -48,11 +52,11 @@ if [ -n "${SMOKE:-}" ]; then
     ABLATION_RUN=""
     FAST_RUN="$RUN"
 else
-    PRESET=paper SEEDS=10 ITERS=2000 PSEEDS=5,40,80 RUN="" FAST_RUN=""
+    PRESET=paper SEEDS=${SEEDS:-10} ITERS=2000 PSEEDS=5,40,80 RUN="" FAST_RUN=""
     # 80 runs cost 2.6 ms per iteration on an H100 (4.4x 5 seeds): 90 K steps, not 450 K
     ABLATION_RUN="--steps 90000 --eval-chunks 5,10"
 fi
-DEFAULT_STEPS=probe,td3,td3-amelpredsto,sac,dqn,fast,ablation,sac-amelpredsto,td3-amelpreddet
+DEFAULT_STEPS=probe,td3,td3-amelpredsto,sac,dqn,fast,ablation,ablation-b128,sac-amelpredsto,td3-amelpreddet
 DEFAULT_STEPS+=,sac-amelpreddet,td3-spr,sac-spr,td3-ni,dqn-amelpreddet,dqn-amelpredsto
 DEFAULT_STEPS+=,td3-tc,sac-tc,dqn-tc,robustness,variants,other-envs
 
@@ -127,6 +131,12 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
             --sweep "repr_coef=1,0;repr_target_sample=1,0;repr_min_std=1e-5,0.1"
         pack ablation "$S/runs/ablation"
         ;;
+    ablation-b128) # the authors' scripts' batch (other shapes: a program of its own)
+        step ablation-b128 $CLI train --algo td3 --repr amelpred-sto --preset "$PRESET" \
+            --seeds "$SEEDS" $RUN $ABLATION_RUN --batch-size 128 --out "$S/runs/ablation-b128" \
+            --no-progress --sweep "repr_coef=1,0"
+        pack ablation-b128 "$S/runs/ablation-b128"
+        ;;
     fast)
         for m in td3:none td3:amelpred-sto; do
             step "fast-${m/:/-}" $CLI train --algo "${m%%:*}" --repr "${m##*:}" \
@@ -160,7 +170,7 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         step other-envs python -m benchmarks.other_envs --out "$S/json/other_envs.json"
         ;;
     *)
-        step "$s" $CLI grid --preset "$PRESET" --seeds "$SEEDS" $RUN --only "$s" \
+        step "$s" $CLI grid --preset "$PRESET" --seeds "${GRID_SEEDS:-$SEEDS}" $RUN --only "$s" \
             --out "$S/grid" --resume --no-report --no-progress
         pack "$s" "$S/grid/$s" full
         ;;

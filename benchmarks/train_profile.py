@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import re
 import time
 
@@ -158,6 +159,13 @@ def _row(part, variant, compile_s, us, kernels):
     }
 
 
+def write_text(directory: str, name: str, text: str) -> None:
+    """Write ``text`` to ``directory/name``, creating the directory."""
+    os.makedirs(directory, exist_ok=True)
+    with open(os.path.join(directory, name), "w") as f:
+        f.write(text)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--iters", type=int, default=2000)
@@ -171,6 +179,9 @@ def main(argv=None) -> int:
         help=f"train-loop variants of the chunk: {', '.join(CHUNK_VARIANTS)}",
     )
     p.add_argument("--out", default=None)
+    p.add_argument(
+        "--hlo-dir", default=None, help="also write each measured program's optimised HLO here"
+    )
     args = p.parse_args(argv)
     rows, results = [], []
     variants = {
@@ -203,6 +214,9 @@ def main(argv=None) -> int:
             c, run_s, compiled = measure()
             per = run_s / args.iters * 1e6
             kernels = count_kernels(compiled.as_text())
+            if args.hlo_dir:
+                name = f"{part}_{method.replace(':', '-')}_{variant or 'alone'}.hlo.txt"
+                write_text(args.hlo_dir, name, compiled.as_text())
             results.append(
                 {
                     "part": part,

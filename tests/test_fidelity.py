@@ -185,8 +185,14 @@ def test_joint_gradient_is_the_sum_of_the_two_losses_gradients():
         q_loss, _ = agent.algo.critic_loss(critic, z, batch["action"], batch["reward"])
         return (q_loss, r_loss), {}
 
-    g_c, g_o, _ = agent._joint_grads(losses, state.params["critic"], state.params["repr"], 0.7)
+    critic, online = state.params["critic"], state.params["repr"]
+    g_c, g_o, m = agent._joint_grads(losses, critic, online, 0.7)
     joint = lambda c, o: (lambda out: out[0] + 0.7 * out[1])(losses(c, o)[0])
-    w_c, w_o = jax.grad(joint, argnums=(0, 1))(state.params["critic"], state.params["repr"])
+    w_c, w_o = jax.grad(joint, argnums=(0, 1))(critic, online)
     for got, want in zip(jax.tree.leaves((g_c, g_o)), jax.tree.leaves((w_c, w_o)), strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    # each logged encoder norm is that of its own loss's gradient, taken alone
+    for i, name in enumerate(("grad_norm_encoder_critic", "grad_norm_encoder_repr")):
+        alone = jax.grad(lambda o, i=i: losses(critic, o)[0][i])(online)["encoder"]
+        norm = np.sqrt(sum(np.sum(np.square(g)) for g in jax.tree.leaves(alone)))
+        assert float(m[name]) == pytest.approx(float(norm), rel=1e-5)

@@ -196,10 +196,12 @@ class Agent:
     def _joint_grads(self, losses, critic, online, coef):
         """Gradients of ``critic_loss + coef * repr_loss`` (the paper's joint step).
 
-        With an encoder, one linearisation pulled back twice gives each loss's gradient
-        apart (summed after), so the encoder's gradient norms from the critic loss and
-        from the representation loss are logged (``grad_norm_encoder_critic``,
-        ``grad_norm_encoder_repr``); without one, a single backward pass of the sum.
+        With an encoder, one linearisation is pulled back for both losses at once (a
+        ``vmap`` over the cotangents (1, 0) and (0, 1): one batched backward pass, not
+        two), so each loss's gradient is known apart (summed after) and the encoder's
+        gradient norms from the critic loss and from the representation loss are logged
+        (``grad_norm_encoder_critic``, ``grad_norm_encoder_repr``); without one, a
+        single backward pass of the sum.
         """
         if "encoder" not in online:
 
@@ -212,15 +214,16 @@ class Agent:
             )
             return *grads, metrics
         _, pullback, metrics = jax.vjp(losses, critic, online, has_aux=True)
-        one, zero = jnp.ones(()), jnp.zeros(())
-        (g_c_q, g_o_q), (g_c_r, g_o_r) = pullback((one, zero)), pullback((zero, one))
+        cotangents = (jnp.array([1.0, 0.0]), jnp.array([0.0, 1.0]))
+        g_critic, g_online = jax.vmap(pullback)(cotangents)
+        per_loss = lambda tree, i: jax.tree.map(lambda g: g[i], tree)
         metrics = {
             **metrics,
-            "grad_norm_encoder_critic": optax.global_norm(g_o_q["encoder"]),
-            "grad_norm_encoder_repr": optax.global_norm(g_o_r["encoder"]),
+            "grad_norm_encoder_critic": optax.global_norm(per_loss(g_online["encoder"], 0)),
+            "grad_norm_encoder_repr": optax.global_norm(per_loss(g_online["encoder"], 1)),
         }
-        combined = lambda q, r: jax.tree.map(lambda a, b: a + coef * b, q, r)
-        return combined(g_c_q, g_c_r), combined(g_o_q, g_o_r), metrics
+        combined = lambda tree: jax.tree.map(lambda g: g[0] + coef * g[1], tree)
+        return combined(g_critic), combined(g_online), metrics
 
     @property
     def repr_target_follows_online(self) -> bool:
