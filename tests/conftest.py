@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from types import SimpleNamespace
 
 import jax
@@ -14,10 +15,14 @@ from jaxogn.sim.dynamics import RigidBody, euler_to_quat
 
 
 def pytest_configure(config):
-    """Keep compiled XLA programs under the pytest cache so that reruns skip compiling."""
+    """Keep compiled XLA programs under the pytest cache so that reruns skip compiling;
+    the environment variables hand the same cache to the subprocesses tests start (the
+    CLI, README blocks), so that one cold run compiles a shared program once."""
     cache_dir = config.cache.mkdir("jax_compilation_cache")
     jax.config.update("jax_compilation_cache_dir", str(cache_dir))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(cache_dir))
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 
 
 def sim_at(params: EnvParams, pos, yaw=0.0, roll=0.0, vel=(0.0, 0.0, 0.0)) -> SimState:
