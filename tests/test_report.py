@@ -237,6 +237,10 @@ def test_families_pairs_and_order():
     }
     assert report_styles.default_pairs(ordered) == [("SAC", "SAC/TC")]
     assert report_styles.default_pairs(["DQN", "DQN-AmelPredSto"]) == [("DQN-AmelPredSto", "DQN")]
+    assert report_styles.default_pairs(["DQN-AmelPredDet", "DQN", "DQN/TC"]) == [
+        ("DQN", "DQN/TC"),
+        ("DQN-AmelPredDet", "DQN"),
+    ]
     styles = report_styles.method_styles(ordered)
     assert len({s.colour for s in styles.values()}) == len(ordered)
     assert styles["SAC/TC"].linestyle == "--" and styles["SAC"].linestyle == "-"

@@ -47,7 +47,8 @@ def build_report(
         run_dirs: run directories (one method each, method names unique).
         out_dir: output directory (created; existing report files are replaced).
         pairs: (X, Y) method pairs for the probability of improvement; default:
-            TS vs TC and AmelPredSto vs vanilla per algorithm, where both runs exist.
+            TS vs TC, AmelPredSto vs vanilla and AmelPredDet vs vanilla per algorithm,
+            where both runs exist.
         targets: target positions (m) of the trajectory figures, each matched to the
             nearest evaluation target; default: the paper's real-world targets.
         seed, reps: bootstrap seed and replications (``jaxogn.analysis.stats``).

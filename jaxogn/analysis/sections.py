@@ -182,8 +182,8 @@ def improvement_section(ctx: Context, poi: dict[tuple[str, str], stats.Estimate]
     ctx.md.heading(2, "Probability of improvement")
     if not poi:
         ctx.md.text(
-            "No pair of runs to compare (TS vs TC or AmelPredSto vs vanilla of one "
-            "algorithm); name pairs with `--pair X:Y`."
+            "No pair of runs to compare (TS vs TC, or AmelPredSto or AmelPredDet vs "
+            "vanilla, of one algorithm); name pairs with `--pair X:Y`."
         )
         return
     improvement_figure(poi, ctx.styles, ctx.out_dir / "figures" / "improvement.png")

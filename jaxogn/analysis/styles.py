@@ -73,10 +73,13 @@ def families(methods: Sequence[str]) -> dict[str, list[str]]:
 
 
 def default_pairs(methods: Sequence[str]) -> list[tuple[str, str]]:
-    """TS vs TC and AmelPredSto vs vanilla per algorithm, where both runs exist."""
+    """TS vs TC, AmelPredSto vs vanilla and AmelPredDet vs vanilla per algorithm (the
+    paper's comparisons), where both runs exist."""
     present = set(methods)
     candidates = [(Method(a).name, Method(a, obs="tc").name) for a in ALGOS] + [
-        (Method(a, "amelpred-sto").name, Method(a).name) for a in ALGOS
+        (Method(a, rep).name, Method(a).name)
+        for rep in ("amelpred-sto", "amelpred-det")
+        for a in ALGOS
     ]
     return [(x, y) for x, y in candidates if x in present and y in present]
 
