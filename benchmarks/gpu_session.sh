@@ -12,19 +12,21 @@
 # SEEDS (default 10) sets the seeds of every step; GRID_SEEDS, if set, those of the grid
 # steps alone.
 #
-# Steps (STEPS overrides, comma-separated): probe (command buffers on/off, the env at 1
-# env, seeds 5/40/80), then td3, td3-amelpredsto, sac, dqn (grid records, 10 seeds),
-# fast (TD3 and TD3-AmelPredSto, fast preset), ablation (TD3-AmelPredSto sweep:
-# repr_coef x repr_target_sample x repr_min_std, 10 seeds), ablation-b128 (repr_coef at
-# batch 128), then the rest of the grid
-# in its priority order, then robustness (the fast runs evaluated under the task
-# variants), variants (trained on each) and other-envs (Brax). A file SCRATCH/skip_NAME
+# Steps (STEPS overrides, comma-separated; DEFAULT_STEPS below is what is left): probe
+# (command buffers on/off, the env at 1 env, seeds 5/40/80); a grid configuration by
+# its name (td3, sac, dqn, sac-amelpredsto, ...: its record, SEEDS or GRID_SEEDS seeds);
+# fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
+# repr_coef x repr_target_sample x repr_min_std); ablation-b128 (repr_coef at batch 128);
+# robustness (the fast runs evaluated under the task variants); variants (trained on
+# each); other-envs (Brax). A file SCRATCH/skip_NAME
 # makes the loop pass over step NAME.
 #
 # The device lacks some dependencies: carry wheels (py3.12, manylinux) of distrax,
 # tfp-nightly, dm-tree, gast, decorator, gymnasium, farama-notifications, and for
 # ``grid``'s report rliable 1.2 (an sdist only: ``pip wheel --no-deps`` it) and arch 7,
-# installed with ``pip install --target``.
+# installed with ``pip install --target``; for other-envs also brax 0.14.2, mujoco,
+# mujoco-core, mujoco-studio, mujoco-mjx 4.1.0, glfw, pyopengl, jaxopt, trimesh and
+# networkx (~31 MB).
 set -u
 if [ "${1:-}" = --ship ]; then # --ship SCRATCH OUT [WAIT_S]: wait for the session to end
     # (at most WAIT_S seconds), then copy the log and up to 7 packed records not copied yet
@@ -56,9 +58,10 @@ else
     # 80 runs cost 2.6 ms per iteration on an H100 (4.4x 5 seeds): 90 K steps, not 450 K
     ABLATION_RUN="--steps 90000 --eval-chunks 5,10"
 fi
-DEFAULT_STEPS=probe,td3,td3-amelpredsto,sac,dqn,fast,ablation,ablation-b128,sac-amelpredsto,td3-amelpreddet
-DEFAULT_STEPS+=,sac-amelpreddet,td3-spr,sac-spr,td3-ni,dqn-amelpreddet,dqn-amelpredsto
-DEFAULT_STEPS+=,td3-tc,sac-tc,dqn-tc,robustness,variants,other-envs
+# what is left (2026-12-16): the DQN family's records came from the CPU, but DQN's GPU
+# time is still wanted; fast and the 8-point ablation are done
+DEFAULT_STEPS=probe,sac,dqn,ablation-b128,sac-amelpredsto,td3-amelpreddet,sac-amelpreddet
+DEFAULT_STEPS+=,td3-spr,sac-spr,td3-ni,td3-tc,sac-tc,fast,robustness,variants,other-envs
 
 log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
 step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
