@@ -88,6 +88,14 @@ profile() { # profile NAME PARTS: TD3-AmelPredSto's fused chunk (and update), 5 
     python -m benchmarks.train_profile --parts "$2" --methods td3:amelpred-sto \
         --chunk-variants fused --iters "$ITERS" --seeds 5 --out "$S/json/$1.json"
 }
+ablate() { # ablate NAME SWEEP [ARGS...]: a TD3-AmelPredSto sweep at the ablation length
+    local name=$1 sweep=$2
+    shift 2
+    step "$name" $CLI train --algo td3 --repr amelpred-sto --preset "$PRESET" \
+        --seeds "$SEEDS" $RUN $ABLATION_RUN "$@" --out "$S/runs/$name" --no-progress \
+        --sweep "$sweep"
+    pack "$name" "$S/runs/$name"
+}
 choose_flags() { # the faster of the two probes' XLA flags, into $S/xla_flags
     python - "$S" <<'EOF'
 import json, sys
@@ -129,16 +137,10 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         mv "$S/packed/.probe.part" "$S/packed/probe.tgz"
         ;;
     ablation)
-        step ablation $CLI train --algo td3 --repr amelpred-sto --preset "$PRESET" \
-            --seeds "$SEEDS" $RUN $ABLATION_RUN --out "$S/runs/ablation" --no-progress \
-            --sweep "repr_coef=1,0;repr_target_sample=1,0;repr_min_std=1e-5,0.1"
-        pack ablation "$S/runs/ablation"
+        ablate ablation "repr_coef=1,0;repr_target_sample=1,0;repr_min_std=1e-5,0.1"
         ;;
     ablation-b128) # the authors' scripts' batch (other shapes: a program of its own)
-        step ablation-b128 $CLI train --algo td3 --repr amelpred-sto --preset "$PRESET" \
-            --seeds "$SEEDS" $RUN $ABLATION_RUN --batch-size 128 --out "$S/runs/ablation-b128" \
-            --no-progress --sweep "repr_coef=1,0"
-        pack ablation-b128 "$S/runs/ablation-b128"
+        ablate ablation-b128 "repr_coef=1,0" --batch-size 128
         ;;
     fast)
         for m in td3:none td3:amelpred-sto; do

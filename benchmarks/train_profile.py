@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import re
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -159,13 +159,6 @@ def _row(part, variant, compile_s, us, kernels):
     }
 
 
-def write_text(directory: str, name: str, text: str) -> None:
-    """Write ``text`` to ``directory/name``, creating the directory."""
-    os.makedirs(directory, exist_ok=True)
-    with open(os.path.join(directory, name), "w") as f:
-        f.write(text)
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--iters", type=int, default=2000)
@@ -213,10 +206,12 @@ def main(argv=None) -> int:
                 continue
             c, run_s, compiled = measure()
             per = run_s / args.iters * 1e6
-            kernels = count_kernels(compiled.as_text())
+            hlo = compiled.as_text()
+            kernels = count_kernels(hlo)
             if args.hlo_dir:
+                Path(args.hlo_dir).mkdir(parents=True, exist_ok=True)
                 name = f"{part}_{method.replace(':', '-')}_{variant or 'alone'}.hlo.txt"
-                write_text(args.hlo_dir, name, compiled.as_text())
+                (Path(args.hlo_dir) / name).write_text(hlo)
             results.append(
                 {
                     "part": part,
