@@ -17,7 +17,10 @@ from jaxogn.sim.dynamics import RigidBody, euler_to_quat
 def pytest_configure(config):
     """Keep compiled XLA programs under the pytest cache so that reruns skip compiling;
     the environment variables hand the same cache to the subprocesses tests start (the
-    CLI, README blocks), so that one cold run compiles a shared program once."""
+    CLI, README blocks), so that one cold run compiles a shared program once. Without
+    pytest's cache plugin (``-p no:cacheprovider``) nothing is cached."""
+    if getattr(config, "cache", None) is None:
+        return
     cache_dir = config.cache.mkdir("jax_compilation_cache")
     jax.config.update("jax_compilation_cache_dir", str(cache_dir))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
