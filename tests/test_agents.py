@@ -12,6 +12,7 @@ from jaxogn.agents.base import polyak
 from jaxogn.agents.dqn import linear_epsilon
 from jaxogn.agents.networks import tanh_gaussian_sample
 from jaxogn.config import AgentConfig, ReprConfig
+from jaxogn.methods import REPRS
 
 OBS, ACT, BATCH = 6, 4, 5
 
@@ -224,6 +225,37 @@ def test_sac_updates_temperature_every_step():
     assert _changed(state.params["actor"], s1.params["actor"])
     assert float(s1.params["log_alpha"]) != float(state.params["log_alpha"])
     assert np.isclose(float(m["alpha"]), 1.0)
+
+
+def _assert_trees_close(got, want, tol=1e-5):
+    """Every leaf within ``tol`` of ``want``, relative to that leaf's largest magnitude."""
+    for (path, w), g in zip(
+        jax.tree_util.tree_flatten_with_path(want)[0], jax.tree.leaves(got), strict=True
+    ):
+        w, g = np.asarray(w, float), np.asarray(g, float)
+        scale = np.max(np.abs(w)) if w.size else 0.0
+        np.testing.assert_allclose(
+            g, w, rtol=0, atol=tol * scale + 1e-7, err_msg=jax.tree_util.keystr(path)
+        )
+
+
+@pytest.mark.parametrize("kind", REPRS)
+def test_static_and_selected_actor_schedules_equal_the_cond(kind):
+    """TD3's delayed actor step scheduled three ways by ``update`` (a ``lax.cond`` on
+    the update index, a static Python bool, a traced select) gives the same state and
+    metrics, where the step is left out and where it is due, with every representation.
+    The fused loop uses the static form and, on unaligned schedules, the select."""
+    agent = _agent("td3", kind)
+    state = agent.init(jax.random.PRNGKey(0))
+    batch = _batch(jax.random.PRNGKey(1), False)
+    by_cond = jax.jit(agent.update)
+    by_static = jax.jit(agent.update, static_argnums=4)
+    for index, due in ((0, False), (1, True)):
+        key = jax.random.PRNGKey(2 + index)
+        want = by_cond(state, batch, key, index)
+        assert _changed(state.params["actor"], want[0].params["actor"]) == due
+        _assert_trees_close(by_static(state, batch, key, index, due), want)
+        _assert_trees_close(by_cond(state, batch, key, index, jnp.bool_(due)), want)
 
 
 # ---- gradient paths with a representation --------------------------------------------------
