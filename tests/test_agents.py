@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny_runs import assert_trees_close
 
 from jaxogn.agents import losses, make_agent
 from jaxogn.agents.base import polyak
@@ -227,18 +228,6 @@ def test_sac_updates_temperature_every_step():
     assert np.isclose(float(m["alpha"]), 1.0)
 
 
-def _assert_trees_close(got, want, tol=1e-5):
-    """Every leaf within ``tol`` of ``want``, relative to that leaf's largest magnitude."""
-    for (path, w), g in zip(
-        jax.tree_util.tree_flatten_with_path(want)[0], jax.tree.leaves(got), strict=True
-    ):
-        w, g = np.asarray(w, float), np.asarray(g, float)
-        scale = np.max(np.abs(w)) if w.size else 0.0
-        np.testing.assert_allclose(
-            g, w, rtol=0, atol=tol * scale + 1e-7, err_msg=jax.tree_util.keystr(path)
-        )
-
-
 @pytest.mark.parametrize("kind", REPRS)
 def test_static_and_selected_actor_schedules_equal_the_cond(kind):
     """TD3's delayed actor step scheduled three ways by ``update`` (a ``lax.cond`` on
@@ -254,8 +243,8 @@ def test_static_and_selected_actor_schedules_equal_the_cond(kind):
         key = jax.random.PRNGKey(2 + index)
         want = by_cond(state, batch, key, index)
         assert _changed(state.params["actor"], want[0].params["actor"]) == due
-        _assert_trees_close(by_static(state, batch, key, index, due), want)
-        _assert_trees_close(by_cond(state, batch, key, index, jnp.bool_(due)), want)
+        assert_trees_close(want, by_static(state, batch, key, index, due), 1e-5)
+        assert_trees_close(want, by_cond(state, batch, key, index, jnp.bool_(due)), 1e-5)
 
 
 # ---- gradient paths with a representation --------------------------------------------------

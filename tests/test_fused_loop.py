@@ -7,6 +7,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 import pytest
+from tiny_runs import assert_trees_close
 
 from jaxogn.config import make_config
 from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, REPRS
@@ -62,19 +63,6 @@ def _run(config, loop, evaluate=True):
     return jax.device_get((logs, state.seeds.agent)), jax.device_get(episodes)
 
 
-def _assert_close(reference, fused, tol):
-    """Every leaf within ``tol`` of the reference, relative to the leaf's largest
-    magnitude (round-off scale; a wrong gate or key moves leaves by O(1) of that)."""
-    for (path, a), b in zip(
-        jax.tree_util.tree_flatten_with_path(reference)[0], jax.tree.leaves(fused), strict=True
-    ):
-        a, b = np.asarray(a, float), np.asarray(b, float)
-        scale = np.max(np.abs(a)) if a.size else 0.0
-        np.testing.assert_allclose(
-            b, a, rtol=0, atol=tol * scale + 1e-7, err_msg=jax.tree_util.keystr(path)
-        )
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("algo,rep", PAIRS, ids=[f"{a}-{r}" for a, r in PAIRS])
 def test_fused_loop_equals_the_reference_loop(algo, rep):
@@ -90,7 +78,7 @@ def test_fused_loop_equals_the_reference_loop(algo, rep):
     # over hundreds of updates it grows as any RL run's does (ReLU units switching), so
     # the horizon is short. A 60 s closed-loop evaluation flight can amplify it to
     # centimetres in a single episode, so evaluation compares the means over episodes.
-    _assert_close(ref_train, fused_train, 1e-4)
+    assert_trees_close(ref_train, fused_train, 1e-4)
     for key, value in ref_eval.items():
         assert abs(fused_eval[key] - value) <= 0.01 * max(1.0, abs(value)), key
 
@@ -102,7 +90,7 @@ def test_fused_loop_with_an_unaligned_schedule_matches():
         _run(config, "reference", False),
         _run(config, "fused", False),
     )
-    _assert_close(ref_train, fused_train, 1e-4)
+    assert_trees_close(ref_train, fused_train, 1e-4)
 
 
 def test_block_iterations_must_divide_the_chunk():

@@ -1,8 +1,9 @@
 """The tiny training run that the run-directory, sweep and device tests share, and
-helpers that compare the metrics records of two runs."""
+helpers that compare two runs: their metrics records, or two pytrees leaf by leaf."""
 
 import json
 
+import jax
 import numpy as np
 
 #: Two chunks of 2 seeds: 100 random-action transitions, then 100 with an update each,
@@ -45,3 +46,16 @@ def per_seed(records):
                 if isinstance(x, list):
                     columns.append(np.asarray(x, float).reshape(len(x), -1))
     return np.concatenate(columns, axis=1)
+
+
+def assert_trees_close(want, got, tol):
+    """Every leaf of ``got`` within ``tol`` of ``want``'s, relative to that leaf's largest
+    magnitude (round-off scale; a wrong gate or key moves leaves by O(1) of that)."""
+    for (path, a), b in zip(
+        jax.tree_util.tree_flatten_with_path(want)[0], jax.tree.leaves(got), strict=True
+    ):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        scale = np.max(np.abs(a)) if a.size else 0.0
+        np.testing.assert_allclose(
+            b, a, rtol=0, atol=tol * scale + 1e-7, err_msg=jax.tree_util.keystr(path)
+        )
