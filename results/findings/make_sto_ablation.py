@@ -1,10 +1,14 @@
-"""The AmelPredSto ablation's table and figure, from the checked-in sweep records.
+"""The AmelPredSto ablation's tables and figure, from the checked-in sweep records.
 
     python results/findings/make_sto_ablation.py     # writes sto_ablation.{csv,png}
+                                                     # and sto_ablation_b128.csv
 
 Reads ``sto-ablation/<point>/metrics.jsonl`` (one ``jaxogn train --sweep`` run: TD3-
 AmelPredSto, paper preset, 10 seeds per point, 90 000 steps, evaluations after chunks 5
-and 10) and, for reference, the vanilla TD3 record ``results/paper-grid/td3`` (5 seeds).
+and 10) and, for reference, the vanilla TD3 record ``results/paper-grid/td3`` (5 seeds);
+and ``sto-ablation-b128/<point>/`` (the same method at batch 128, repr_coef 1 and 0),
+set against the batch-256 points with the same targets and sigma floor at the
+evaluation steps both have.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np  # noqa: E402
 
 HERE = Path(__file__).parent
 SWEEP = HERE / "sto-ablation"
+B128 = HERE / "sto-ablation-b128"
 TD3 = HERE.parents[0] / "paper-grid" / "td3"
 DIAGNOSTICS = ("repr_sigma_min", "repr_kl", "repr_z_saturated", "critic_loss")
 
@@ -67,6 +72,46 @@ def summarise(run: Path) -> dict:
             k: [float(np.mean(c["losses"][k])) for c in chunks] for k in DIAGNOSTICS if k in last
         },
     }
+
+
+def eval_sr(run: Path) -> dict[int, np.ndarray]:
+    """Per-seed success rate at each evaluation step."""
+    return {r["step"]: np.asarray(r["sr"]) for r in records(run) if r["kind"] == "eval"}
+
+
+def batch_rows() -> list[dict]:
+    """Batch 128 against 256 (sampled targets, sigma floor 1e-5) per repr_coef: SR with
+    its 95 % interval at every evaluation step the two runs share, and the KL, min sigma
+    and encoder gradient ratio (KL's over the critic's) of the chunk ending at the last
+    of those steps."""
+    rows = []
+    for coef in ("1.0", "0.0"):
+        runs = {
+            128: B128 / f"repr_coef={coef}",
+            256: SWEEP / f"repr_coef={coef},repr_target_sample=1.0,repr_min_std=1e-05",
+        }
+        srs = {b: eval_sr(run) for b, run in runs.items()}
+        steps = sorted(set(srs[128]) & set(srs[256]))
+        for batch, run in runs.items():
+            last = next(r for r in records(run) if r["kind"] == "chunk" and r["step"] == steps[-1])
+            row = {"repr_coef": coef, "batch": batch, "seeds": len(srs[batch][steps[-1]])}
+            for step in steps:
+                lo, hi = bootstrap_ci(srs[batch][step])
+                row |= {f"sr_{step}": srs[batch][step].mean(), f"lo_{step}": lo, f"hi_{step}": hi}
+            losses = last["losses"]
+            row |= {
+                "chunk": last["chunk"],
+                "kl": float(np.mean(losses["repr_kl"])),
+                "sigma_min": float(np.mean(losses["repr_sigma_min"])),
+                "grad_repr_over_critic": float(
+                    np.mean(
+                        np.asarray(losses["grad_norm_encoder_repr"])
+                        / np.asarray(losses["grad_norm_encoder_critic"])
+                    )
+                ),
+            }
+            rows.append(row)
+    return rows
 
 
 def main() -> None:
@@ -121,6 +166,12 @@ def main() -> None:
     axes[1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(HERE / "sto_ablation.png", dpi=120)
+    if B128.exists():
+        rows = batch_rows()
+        with (HERE / "sto_ablation_b128.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
 
 
 if __name__ == "__main__":
