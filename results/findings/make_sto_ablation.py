@@ -45,6 +45,22 @@ def point_values(name: str) -> dict[str, float]:
     return dict(part.split("=") for part in name.split(","))
 
 
+def grad_ratio(losses: dict) -> float:
+    """Mean over seeds of the encoder's gradient norm from the KL over that from the
+    critic loss (NaN without an encoder)."""
+    if "grad_norm_encoder_repr" not in losses:
+        return float("nan")
+    repr_norm = np.asarray(losses["grad_norm_encoder_repr"])
+    return float(np.mean(repr_norm / np.asarray(losses["grad_norm_encoder_critic"])))
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
 def summarise(run: Path) -> dict:
     recs = records(run)
     evals = {r["step"]: r for r in recs if r["kind"] == "eval"}
@@ -52,12 +68,6 @@ def summarise(run: Path) -> dict:
     last = chunks[-1]["losses"]
     sr90 = np.asarray(evals[90_000]["sr"])
     lo, hi = bootstrap_ci(sr90)
-    has_encoder = "grad_norm_encoder_repr" in last
-    ratio = (
-        np.mean(np.asarray(last["grad_norm_encoder_repr"]) / last["grad_norm_encoder_critic"])
-        if has_encoder
-        else np.nan
-    )
     return {
         "seeds": len(sr90),
         "sr_45k": float(np.mean(evals[45_000]["sr"])),
@@ -67,7 +77,7 @@ def summarise(run: Path) -> dict:
         "spl_90k": float(np.mean(evals[90_000]["spl"])),
         "dts_90k": float(np.mean(evals[90_000]["dts"])),
         **{k: float(np.mean(last[k])) for k in DIAGNOSTICS if k in last},
-        "grad_repr_over_critic": float(ratio),
+        "grad_repr_over_critic": grad_ratio(last),
         "curves": {
             k: [float(np.mean(c["losses"][k])) for c in chunks] for k in DIAGNOSTICS if k in last
         },
@@ -103,12 +113,7 @@ def batch_rows() -> list[dict]:
                 "chunk": last["chunk"],
                 "kl": float(np.mean(losses["repr_kl"])),
                 "sigma_min": float(np.mean(losses["repr_sigma_min"])),
-                "grad_repr_over_critic": float(
-                    np.mean(
-                        np.asarray(losses["grad_norm_encoder_repr"])
-                        / np.asarray(losses["grad_norm_encoder_critic"])
-                    )
-                ),
+                "grad_repr_over_critic": grad_ratio(losses),
             }
             rows.append(row)
     return rows
@@ -121,10 +126,7 @@ def main() -> None:
     for name, s in sorted(points.items(), key=lambda kv: -kv[1]["sr_90k"]):
         v = point_values(name)
         rows.append({**v, **{k: x for k, x in s.items() if k != "curves"}})
-    with (HERE / "sto_ablation.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(HERE / "sto_ablation.csv", rows)
 
     fig, axes = plt.subplots(1, 4, figsize=(17, 3.8))
     labels = [
@@ -167,11 +169,7 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(HERE / "sto_ablation.png", dpi=120)
     if B128.exists():
-        rows = batch_rows()
-        with (HERE / "sto_ablation_b128.csv").open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write_csv(HERE / "sto_ablation_b128.csv", batch_rows())
 
 
 if __name__ == "__main__":
