@@ -1,0 +1,66 @@
+"""The variants' table: policies evaluated under each task variant.
+
+    python results/variants/make_table.py DIR    # writes DIR/table.md
+
+``DIR`` holds one folder per training run: its ``config.json`` and ``metrics.jsonl``
+(the last evaluation, on the task it was trained on, is one row) and, for a run
+evaluated under other variants as ``jaxogn eval RUN --task NAME --out RUN/NAME.npz``
+leaves it, each ``NAME.npz.json`` (the evaluation record: per-seed SR, SPL and DTS).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from jaxogn.config import TASK_PRESETS
+
+
+def bootstrap_ci(x: np.ndarray, reps: int = 5000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile interval of the mean over seeds."""
+    rng = np.random.default_rng(seed)
+    return tuple(np.percentile(rng.choice(x, (reps, len(x))).mean(1), [2.5, 97.5]))
+
+
+def trained_on(run: Path) -> str:
+    """The ``--task`` preset whose variant fields a run's ``config.json`` turns on."""
+    fields = set(json.loads((run / "config.json").read_text())["task"])
+    return next(name for name, preset in TASK_PRESETS.items() if set(preset) == fields)
+
+
+def records(run: Path) -> dict[str, dict]:
+    """Task evaluated on -> evaluation record (the training task's from the run's record)."""
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").open()]
+    out = {trained_on(run): [r for r in lines if r["kind"] == "eval"][-1]}
+    for task in TASK_PRESETS:
+        path = run / f"{task}.npz.json"
+        if path.exists():
+            out[task] = json.loads(path.read_text())
+    return out
+
+
+def table(root: Path) -> str:
+    rows = [
+        "| method | trained on | evaluated on | SR mean [95 % CI] | SR per seed | SPL | DTS (m) |",
+        "|---|---|---|---|---|---:|---:|",
+    ]
+    for run in sorted(p for p in root.iterdir() if (p / "metrics.jsonl").exists()):
+        method = json.loads((run / "config.json").read_text())["method"]
+        for task, rec in records(run).items():
+            sr = np.asarray(rec["sr"])
+            lo, hi = bootstrap_ci(sr)
+            seeds = ", ".join(f"{x:.2f}" for x in sr)
+            rows.append(
+                f"| {method} | {trained_on(run)} | {task} | {sr.mean():.3f} [{lo:.3f}, {hi:.3f}] "
+                f"| {seeds} | {np.mean(rec['spl']):.3f} | {np.mean(rec['dts']):.3f} |"
+            )
+    return "\n".join(rows) + "\n"
+
+
+if __name__ == "__main__":
+    root = Path(sys.argv[1])
+    (root / "table.md").write_text(table(root))
+    print((root / "table.md").read_text())
