@@ -179,3 +179,33 @@ def test_normalise_falls_back_to_all_methods():
 def test_bad_input_raises_value_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_mean_interval_hand_computed_and_normal_width():
+    # two points: the resampled mean is 0, 1/2 or 1 with P = 1/4, 1/2, 1/4, so the
+    # 2.5 % and 97.5 % points are the extremes; a constant sample has no spread
+    assert stats.mean_interval(np.array([0.0, 1.0]), reps=4000) == (0.0, 1.0)
+    assert stats.mean_interval(np.full(5, 0.3)) == pytest.approx((0.3, 0.3))
+    # n = 1000 draws of {0, 1}: mean 0.5, sd 0.5, so 0.5 +/- 1.96 * 0.5 / sqrt(1000)
+    low, high = stats.mean_interval(np.resize([0.0, 1.0], 1000), reps=20000, seed=3)
+    half = 1.96 * 0.5 / np.sqrt(1000)
+    assert low == pytest.approx(0.5 - half, abs=0.004)
+    assert high == pytest.approx(0.5 + half, abs=0.004)
+    x = np.array([0.1, 0.4, 0.9])
+    assert stats.mean_interval(x, seed=1) == stats.mean_interval(x, seed=1)
+    assert stats.mean_interval(x, confidence=0.5)[1] < stats.mean_interval(x)[1]
+
+
+@pytest.mark.parametrize(
+    "x, kwargs",
+    [
+        ([], {}),
+        ([[0.1, 0.2]], {}),
+        ([0.1, np.nan], {}),
+        ([0.1], {"reps": 0}),
+        ([0.1], {"confidence": 1.0}),
+    ],
+)
+def test_mean_interval_refuses_bad_input(x, kwargs):
+    with pytest.raises(ValueError, match="x must|reps|confidence"):
+        stats.mean_interval(np.asarray(x, float), **kwargs)

@@ -206,6 +206,21 @@ def improvement_probability(scores_x: np.ndarray, scores_y: np.ndarray) -> float
     return float(np.mean(per_task))
 
 
+def mean_interval(
+    x: np.ndarray, reps: int = 5000, seed: int = 0, confidence: float = 0.95
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of a 1-D sample (e.g. one SR per seed):
+    ``reps`` resamples with replacement drawn by ``np.random.default_rng(seed)``."""
+    _check_bootstrap(reps, confidence)
+    x = np.asarray(x, float)
+    if x.ndim != 1 or x.size == 0 or not np.all(np.isfinite(x)):
+        raise ValueError(f"x must be a non-empty 1-D array of finite numbers, got {x!r}")
+    means = np.random.default_rng(seed).choice(x, (reps, x.size)).mean(1)
+    tail = (100.0 - 100.0 * confidence) / 2.0
+    low, high = np.percentile(means, [tail, 100.0 - tail])
+    return float(low), float(high)
+
+
 @contextmanager
 def seeded_global_numpy(seed: int) -> Iterator[None]:
     """Seed NumPy's global RNG for the block, then restore the state it had before."""

@@ -23,6 +23,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jaxogn.analysis.stats import mean_interval  # noqa: E402
+
 HERE = Path(__file__).parent
 SWEEP = HERE / "sto-ablation"
 B128 = HERE / "sto-ablation-b128"
@@ -32,13 +34,6 @@ DIAGNOSTICS = ("repr_sigma_min", "repr_kl", "repr_z_saturated", "critic_loss")
 
 def records(run: Path) -> list[dict]:
     return [json.loads(line) for line in (run / "metrics.jsonl").open()]
-
-
-def bootstrap_ci(x: np.ndarray, reps: int = 5000, seed: int = 0) -> tuple[float, float]:
-    """95 % percentile interval of the mean over seeds."""
-    rng = np.random.default_rng(seed)
-    means = rng.choice(x, (reps, len(x))).mean(1)
-    return tuple(np.percentile(means, [2.5, 97.5]))
 
 
 def point_values(name: str) -> dict[str, float]:
@@ -67,7 +62,7 @@ def summarise(run: Path) -> dict:
     chunks = [r for r in recs if r["kind"] == "chunk"]
     last = chunks[-1]["losses"]
     sr90 = np.asarray(evals[90_000]["sr"])
-    lo, hi = bootstrap_ci(sr90)
+    lo, hi = mean_interval(sr90)
     return {
         "seeds": len(sr90),
         "sr_45k": float(np.mean(evals[45_000]["sr"])),
@@ -106,7 +101,7 @@ def batch_rows() -> list[dict]:
             last = next(r for r in records(run) if r["kind"] == "chunk" and r["step"] == steps[-1])
             row = {"repr_coef": coef, "batch": batch, "seeds": len(srs[batch][steps[-1]])}
             for step in steps:
-                lo, hi = bootstrap_ci(srs[batch][step])
+                lo, hi = mean_interval(srs[batch][step])
                 row |= {f"sr_{step}": srs[batch][step].mean(), f"lo_{step}": lo, f"hi_{step}": hi}
             losses = last["losses"]
             row |= {

@@ -16,13 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxogn.analysis.stats import mean_interval
 from jaxogn.config import TASK_PRESETS
-
-
-def bootstrap_ci(x: np.ndarray, reps: int = 5000, seed: int = 0) -> tuple[float, float]:
-    """95 % percentile interval of the mean over seeds."""
-    rng = np.random.default_rng(seed)
-    return tuple(np.percentile(rng.choice(x, (reps, len(x))).mean(1), [2.5, 97.5]))
 
 
 def trained_on(run: Path) -> str:
@@ -51,7 +46,7 @@ def table(root: Path) -> str:
         method = json.loads((run / "config.json").read_text())["method"]
         for task, rec in records(run).items():
             sr = np.asarray(rec["sr"])
-            lo, hi = bootstrap_ci(sr)
+            lo, hi = mean_interval(sr)
             seeds = ", ".join(f"{x:.2f}" for x in sr)
             rows.append(
                 f"| {method} | {trained_on(run)} | {task} | {sr.mean():.3f} [{lo:.3f}, {hi:.3f}] "
