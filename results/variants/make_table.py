@@ -5,7 +5,8 @@
 ``DIR`` holds one folder per training run: its ``config.json`` and ``metrics.jsonl``
 (the last evaluation, on the task it was trained on, is one row) and, for a run
 evaluated under other variants as ``jaxogn eval RUN --task NAME --out RUN/NAME.npz``
-leaves it, each ``NAME.npz.json`` (the evaluation record: per-seed SR, SPL and DTS).
+leaves it (or ``stress.py``, for its stronger levels), each ``NAME.npz.json`` (the
+evaluation record: per-seed SR, SPL and DTS), the presets first.
 """
 
 from __future__ import annotations
@@ -30,10 +31,9 @@ def records(run: Path) -> dict[str, dict]:
     """Task evaluated on -> evaluation record (the training task's from the run's record)."""
     lines = [json.loads(x) for x in (run / "metrics.jsonl").open()]
     out = {trained_on(run): [r for r in lines if r["kind"] == "eval"][-1]}
-    for task in TASK_PRESETS:
-        path = run / f"{task}.npz.json"
-        if path.exists():
-            out[task] = json.loads(path.read_text())
+    names = {p.name.removesuffix(".npz.json") for p in run.glob("*.npz.json")}
+    for task in [t for t in TASK_PRESETS if t in names] + sorted(names - set(TASK_PRESETS)):
+        out[task] = json.loads((run / f"{task}.npz.json").read_text())
     return out
 
 

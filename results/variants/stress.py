@@ -1,0 +1,43 @@
+"""A trained run flown under stronger wind and faster targets than the presets.
+
+    python results/variants/stress.py RUN     # writes RUN/<level>.npz.json per level
+
+Each level is a ``TrainConfig.task`` dict (the presets' fields with a wider range);
+the run's latest checkpoint is evaluated with its protocol (24 targets x its trials),
+as ``jaxogn eval RUN --task NAME`` does for a preset, and the evaluation record is
+written beside the run's other records, for ``make_table.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from jaxogn.config import validate
+from jaxogn.experiment import runner
+from jaxogn.training.trainer import make_train
+
+#: Level name -> task dict; speeds in m/s (the presets: wind 0.2-0.5, target 0.05-0.15).
+LEVELS = {
+    "wind-0.5-1.0": {"wind": {"speed": (0.5, 1.0)}},
+    "wind-1.0-1.5": {"wind": {"speed": (1.0, 1.5)}},
+    "moving-target-0.2-0.3": {"target_motion": {"speed": (0.2, 0.3)}},
+    "moving-target-0.4-0.5": {"target_motion": {"speed": (0.4, 0.5)}},
+}
+
+
+def main(run: Path) -> None:
+    trainer, state, chunk = runner.restore(run)
+    step = chunk * trainer.config.chunk_steps
+    for name, task in LEVELS.items():
+        flown = make_train(validate(dataclasses.replace(trainer.config, task=task)))
+        record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
+        (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
+        sr = sum(record["sr"]) / len(record["sr"])
+        print(f"{name}: SR {sr:.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]))
