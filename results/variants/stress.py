@@ -1,4 +1,5 @@
-"""A trained run flown under stronger wind and faster targets than the presets.
+"""A trained run flown under stronger variants than the presets: a paper-task run under
+stronger wind and faster targets, an obstacles run among more and wider cylinders.
 
     python results/variants/stress.py RUN     # writes RUN/<level>.npz.json per level
 
@@ -19,19 +20,28 @@ from jaxogn.config import validate
 from jaxogn.experiment import runner
 from jaxogn.training.trainer import make_train
 
-#: Level name -> task dict; speeds in m/s (the presets: wind 0.2-0.5, target 0.05-0.15).
+#: Task a run was trained on (its ``config.task``'s variant fields) -> level name ->
+#: task dict. Speeds in m/s (the presets: wind 0.2-0.5, target 0.05-0.15); obstacles:
+#: more cylinders than the preset's 3 (radius 0.05-0.15 m), and wider ones.
 LEVELS = {
-    "wind-0.5-1.0": {"wind": {"speed": (0.5, 1.0)}},
-    "wind-1.0-1.5": {"wind": {"speed": (1.0, 1.5)}},
-    "moving-target-0.2-0.3": {"target_motion": {"speed": (0.2, 0.3)}},
-    "moving-target-0.4-0.5": {"target_motion": {"speed": (0.4, 0.5)}},
+    (): {
+        "wind-0.5-1.0": {"wind": {"speed": (0.5, 1.0)}},
+        "wind-1.0-1.5": {"wind": {"speed": (1.0, 1.5)}},
+        "moving-target-0.2-0.3": {"target_motion": {"speed": (0.2, 0.3)}},
+        "moving-target-0.4-0.5": {"target_motion": {"speed": (0.4, 0.5)}},
+    },
+    ("obstacles",): {
+        "obstacles-5": {"obstacles": {"count": 5}},
+        "obstacles-8": {"obstacles": {"count": 8}},
+        "obstacles-r0.15-0.25": {"obstacles": {"radius": (0.15, 0.25)}},
+    },
 }
 
 
 def main(run: Path) -> None:
     trainer, state, chunk = runner.restore(run)
     step = chunk * trainer.config.chunk_steps
-    for name, task in LEVELS.items():
+    for name, task in LEVELS[tuple(sorted(trainer.config.task))].items():
         flown = make_train(validate(dataclasses.replace(trainer.config, task=task)))
         record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
         (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
