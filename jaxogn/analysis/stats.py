@@ -4,7 +4,8 @@ Inputs are score dicts ``scores[method] = array (num_runs, num_tasks)`` (runs = 
 tasks = targets), or ``(num_runs, num_tasks, num_checkpoints)`` for curves. Each
 function returns, per method (or pair), an ``Estimate`` with the point estimate and
 the bounds of its stratified-bootstrap confidence interval (percentile method,
-resampling runs within each task, as rliable does).
+resampling runs within each task, as rliable does). ``mean_interval`` is the plain
+bootstrap interval of one sample's mean (a table's number over seeds).
 
 Seeding: rliable's bootstrap draws its indices from NumPy's *global* RNG
 (``np.random.choice``), whatever ``random_state`` it is given. Every function here
