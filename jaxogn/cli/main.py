@@ -146,18 +146,7 @@ def cmd_eval(args) -> int:
 
         changes["task"] = task_preset(args.task)
     if changes:
-        import dataclasses
-
-        from jaxogn.config import validate
-        from jaxogn.training.trainer import make_train
-
-        trained_dim = trainer.env.obs_dim
-        trainer = make_train(validate(dataclasses.replace(trainer.config, **changes)))
-        if trainer.env.obs_dim != trained_dim:
-            raise UsageError(
-                f"--task {args.task} observes {trainer.env.obs_dim} inputs but the run's "
-                f"agent takes {trained_dim}: evaluate it on a task with the same observation"
-            )
+        trainer = runner.reconfigured(trainer, f"--task {args.task}", **changes)
     results = trainer.evaluate(state)
     step = chunk * trainer.config.chunk_steps
     record = runner.eval_record(trainer, results, chunk, step)

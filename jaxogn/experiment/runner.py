@@ -12,6 +12,7 @@ directory per point plus a side-by-side table (see ``jaxogn.experiment.rundir``)
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -20,7 +21,7 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxogn.config import TrainConfig
+from jaxogn.config import ConfigError, TrainConfig, validate
 from jaxogn.experiment import interrupt, sweep_summary
 from jaxogn.experiment.interrupt import Interrupted
 from jaxogn.experiment.progress import CpuEstimate
@@ -317,3 +318,21 @@ def restore(
     finally:
         checkpoints.close()
     return trainer, state, chunk
+
+
+def reconfigured(trainer: Trainer, what: str, **changes) -> Trainer:
+    """``trainer`` rebuilt with ``TrainConfig`` fields changed (e.g. ``task``,
+    ``eval_trials``), to evaluate a state it saved under other conditions.
+
+    Raises:
+        ConfigError: the changed config is invalid, or its env observes another number
+            of inputs than the trained agent takes (``what`` names the change in the
+            message, e.g. ``"--task obstacles"``).
+    """
+    new = make_train(validate(dataclasses.replace(trainer.config, **changes)))
+    if new.env.obs_dim != trainer.env.obs_dim:
+        raise ConfigError(
+            f"{what} observes {new.env.obs_dim} inputs but the run's agent takes "
+            f"{trainer.env.obs_dim}: evaluate it on a task with the same observation"
+        )
+    return new

@@ -21,16 +21,16 @@ from jaxogn.analysis.stats import mean_interval
 from jaxogn.config import TASK_PRESETS
 
 
-def trained_on(run: Path) -> str:
-    """The ``--task`` preset whose variant fields a run's ``config.json`` turns on."""
-    fields = set(json.loads((run / "config.json").read_text())["task"])
-    return next(name for name, preset in TASK_PRESETS.items() if set(preset) == fields)
+def trained_on(config: dict) -> str:
+    """The ``--task`` preset whose variant fields a run's config turns on."""
+    return next(name for name, preset in TASK_PRESETS.items() if set(preset) == set(config["task"]))
 
 
-def records(run: Path) -> dict[str, dict]:
-    """Task evaluated on -> evaluation record (the training task's from the run's record)."""
+def records(run: Path, trained: str) -> dict[str, dict]:
+    """Task evaluated on -> evaluation record (the training task's, ``trained``, from the
+    run's record)."""
     lines = [json.loads(x) for x in (run / "metrics.jsonl").open()]
-    out = {trained_on(run): [r for r in lines if r["kind"] == "eval"][-1]}
+    out = {trained: [r for r in lines if r["kind"] == "eval"][-1]}
     names = {p.name.removesuffix(".npz.json") for p in run.glob("*.npz.json")}
     for task in [t for t in TASK_PRESETS if t in names] + sorted(names - set(TASK_PRESETS)):
         out[task] = json.loads((run / f"{task}.npz.json").read_text())
@@ -43,13 +43,14 @@ def table(root: Path) -> str:
         "|---|---|---|---|---|---:|---:|",
     ]
     for run in sorted(p for p in root.iterdir() if (p / "metrics.jsonl").exists()):
-        method = json.loads((run / "config.json").read_text())["method"]
-        for task, rec in records(run).items():
+        config = json.loads((run / "config.json").read_text())
+        trained = trained_on(config)
+        for task, rec in records(run, trained).items():
             sr = np.asarray(rec["sr"])
             lo, hi = mean_interval(sr)
             seeds = ", ".join(f"{x:.2f}" for x in sr)
             rows.append(
-                f"| {method} | {trained_on(run)} | {task} | {sr.mean():.3f} [{lo:.3f}, {hi:.3f}] "
+                f"| {config['method']} | {trained} | {task} | {sr.mean():.3f} [{lo:.3f}, {hi:.3f}] "
                 f"| {seeds} | {np.mean(rec['spl']):.3f} | {np.mean(rec['dts']):.3f} |"
             )
     return "\n".join(rows) + "\n"

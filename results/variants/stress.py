@@ -11,14 +11,11 @@ written beside the run's other records, for ``make_table.py``.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 from pathlib import Path
 
-from jaxogn.config import validate
 from jaxogn.experiment import runner
-from jaxogn.training.trainer import make_train
 
 #: Task a run was trained on (its ``config.task``'s variant fields) -> level name ->
 #: task dict. Speeds in m/s (the presets: wind 0.2-0.5, target 0.05-0.15); obstacles:
@@ -42,7 +39,7 @@ def main(run: Path) -> None:
     trainer, state, chunk = runner.restore(run)
     step = chunk * trainer.config.chunk_steps
     for name, task in LEVELS[tuple(sorted(trainer.config.task))].items():
-        flown = make_train(validate(dataclasses.replace(trainer.config, task=task)))
+        flown = runner.reconfigured(trainer, f"level {name}", task=task)
         record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
         (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
         sr = sum(record["sr"]) / len(record["sr"])
