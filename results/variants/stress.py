@@ -1,5 +1,6 @@
 """A trained run flown under stronger variants than the presets: a paper-task run under
-stronger wind and faster targets, an obstacles run among more and wider cylinders.
+stronger wind and faster targets, a run trained on wind (moving targets) under the same
+stronger wind (faster targets), an obstacles run among more and wider cylinders.
 
     python results/variants/stress.py RUN     # writes RUN/<level>.npz.json per level
 
@@ -17,16 +18,22 @@ from pathlib import Path
 
 from jaxogn.experiment import runner
 
+#: Stronger wind and faster targets than the presets' 0.2-0.5 and 0.05-0.15 (m/s).
+WIND = {
+    "wind-0.5-1.0": {"wind": {"speed": (0.5, 1.0)}},
+    "wind-1.0-1.5": {"wind": {"speed": (1.0, 1.5)}},
+}
+MOVING_TARGET = {
+    "moving-target-0.2-0.3": {"target_motion": {"speed": (0.2, 0.3)}},
+    "moving-target-0.4-0.5": {"target_motion": {"speed": (0.4, 0.5)}},
+}
 #: Task a run was trained on (its ``config.task``'s variant fields) -> level name ->
-#: task dict. Speeds in m/s (the presets: wind 0.2-0.5, target 0.05-0.15); obstacles:
-#: more cylinders than the preset's 3 (radius 0.05-0.15 m), and wider ones.
+#: task dict; a run trained on a variant is flown at that variant's levels alone.
+#: Obstacles: more cylinders than the preset's 3 (radius 0.05-0.15 m), and wider ones.
 LEVELS = {
-    (): {
-        "wind-0.5-1.0": {"wind": {"speed": (0.5, 1.0)}},
-        "wind-1.0-1.5": {"wind": {"speed": (1.0, 1.5)}},
-        "moving-target-0.2-0.3": {"target_motion": {"speed": (0.2, 0.3)}},
-        "moving-target-0.4-0.5": {"target_motion": {"speed": (0.4, 0.5)}},
-    },
+    (): WIND | MOVING_TARGET,
+    ("wind",): WIND,
+    ("target_motion",): MOVING_TARGET,
     ("obstacles",): {
         "obstacles-5": {"obstacles": {"count": 5}},
         "obstacles-8": {"obstacles": {"count": 8}},
