@@ -45,7 +45,10 @@ LEVELS = {
 def main(run: Path) -> None:
     trainer, state, chunk = runner.restore(run)
     step = chunk * trainer.config.chunk_steps
-    for name, task in LEVELS[tuple(sorted(trainer.config.task))].items():
+    trained = tuple(sorted(trainer.config.task))
+    if trained not in LEVELS:
+        sys.exit(f"stress.py: no stronger levels for a run trained on {list(trained)}")
+    for name, task in LEVELS[trained].items():
         flown = runner.reconfigured(trainer, f"level {name}", task=task)
         record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
         (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
