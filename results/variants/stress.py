@@ -47,7 +47,8 @@ def main(run: Path) -> None:
     step = chunk * trainer.config.chunk_steps
     trained = tuple(sorted(trainer.config.task))
     if trained not in LEVELS:
-        sys.exit(f"stress.py: no stronger levels for a run trained on {list(trained)}")
+        print(f"stress.py: no stronger levels for a run trained on {trained}", file=sys.stderr)
+        sys.exit(2)
     for name, task in LEVELS[trained].items():
         flown = runner.reconfigured(trainer, f"level {name}", task=task)
         record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
