@@ -285,6 +285,17 @@ def task_preset(name: str) -> dict:
     return copy.deepcopy(TASK_PRESETS[name])
 
 
+def with_variants(task: dict, variants: dict) -> dict:
+    """A run's ``TrainConfig.task`` with its variant fields (``wind``, ``target_motion``,
+    ``obstacles``, ``randomisation``) replaced by ``variants`` (e.g. ``task_preset(name)``),
+    and its other overrides (targets, episode time, ...) kept, so that a run evaluated
+    under a variant keeps its protocol. A fresh dict."""
+    from jaxogn.task.variants import VARIANT_FIELDS
+
+    kept = {k: v for k, v in task.items() if k not in VARIANT_FIELDS}
+    return copy.deepcopy(kept | variants)
+
+
 def hparams_of(agent: AgentConfig, representation: ReprConfig) -> dict[str, float]:
     """The ``HPARAMS`` values of a config."""
     sections = {"agent": agent, "repr": representation}

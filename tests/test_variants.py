@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from jaxogn import env
-from jaxogn.config import TASK_PRESETS, ConfigError, make_config, task_preset
+from jaxogn.config import TASK_PRESETS, ConfigError, make_config, task_preset, with_variants
 from jaxogn.env import CAUSE, EnvParams
 from jaxogn.envs import wrappers
 from jaxogn.sim.dynamics import analytic_step, hovering_body, quat_to_euler
@@ -464,6 +464,16 @@ def test_config_task_presets_and_one_line_errors():
     assert "\n" not in str(e.value) and "WindParams.speed" in str(e.value)
     with pytest.raises(ConfigError, match="unknown wind field"):
         make_config("td3", "none", "smoke", task={"wind": {"sped": [0, 1]}})
+
+
+def test_with_variants_swaps_the_variant_fields_and_keeps_the_protocol():
+    targets = [[0.6, 0.0, 1.0]]
+    run_task = {"targets": targets, "episode_time": 3.0, "wind": {"speed": [0.2, 0.3]}}
+    swapped = with_variants(run_task, {"target_motion": {}})
+    assert swapped == {"targets": targets, "episode_time": 3.0, "target_motion": {}}
+    assert with_variants(run_task, {}) == {"targets": targets, "episode_time": 3.0}
+    swapped["targets"][0][0] = 9.0  # a fresh dict: the run's config is untouched
+    assert run_task["targets"] == [[0.6, 0.0, 1.0]] and "wind" in run_task
 
 
 @pytest.mark.slow

@@ -19,11 +19,13 @@ import numpy as np
 
 from jaxogn.analysis.stats import mean_interval
 from jaxogn.config import TASK_PRESETS
+from jaxogn.task.variants import VARIANT_FIELDS
 
 
 def trained_on(config: dict) -> str:
     """The ``--task`` preset whose variant fields a run's config turns on."""
-    return next(name for name, preset in TASK_PRESETS.items() if set(preset) == set(config["task"]))
+    variants = set(config["task"]) & set(VARIANT_FIELDS)
+    return next(name for name, preset in TASK_PRESETS.items() if set(preset) == variants)
 
 
 def records(run: Path, trained: str) -> dict[str, dict]:

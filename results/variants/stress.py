@@ -4,8 +4,9 @@ stronger wind (faster targets), an obstacles run among more and wider cylinders.
 
     python results/variants/stress.py RUN     # writes RUN/<level>.npz.json per level
 
-Each level is a ``TrainConfig.task`` dict (the presets' fields with a wider range);
-the run's latest checkpoint is evaluated with its protocol (24 targets x its trials),
+Each level is a dict of variant fields (the presets' fields with a wider range) that
+replaces the run's own (its other task overrides stay, as ``with_variants`` keeps them);
+the run's latest checkpoint is evaluated with its protocol (its targets x its trials),
 as ``jaxogn eval RUN --task NAME`` does for a preset, and the evaluation record is
 written beside the run's other records, for ``make_table.py``.
 """
@@ -16,7 +17,10 @@ import json
 import sys
 from pathlib import Path
 
+from jaxogn.config import ConfigError, with_variants
 from jaxogn.experiment import runner
+from jaxogn.experiment.rundir import RunDirError
+from jaxogn.task.variants import VARIANT_FIELDS
 
 #: Stronger wind and faster targets than the presets' 0.2-0.5 and 0.05-0.15 (m/s).
 WIND = {
@@ -28,7 +32,7 @@ MOVING_TARGET = {
     "moving-target-0.4-0.5": {"target_motion": {"speed": (0.4, 0.5)}},
 }
 #: Task a run was trained on (its ``config.task``'s variant fields) -> level name ->
-#: task dict; a run trained on a variant is flown at that variant's levels alone.
+#: variant fields; a run trained on a variant is flown at that variant's levels alone.
 #: Obstacles: more cylinders than the preset's 3 (radius 0.05-0.15 m), and wider ones.
 LEVELS = {
     (): WIND | MOVING_TARGET,
@@ -42,20 +46,28 @@ LEVELS = {
 }
 
 
-def main(run: Path) -> None:
-    trainer, state, chunk = runner.restore(run)
-    step = chunk * trainer.config.chunk_steps
-    trained = tuple(sorted(trainer.config.task))
-    if trained not in LEVELS:
-        print(f"stress.py: no stronger levels for a run trained on {trained}", file=sys.stderr)
-        sys.exit(2)
-    for name, task in LEVELS[trained].items():
-        flown = runner.reconfigured(trainer, f"level {name}", task=task)
-        record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
-        (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
-        sr = sum(record["sr"]) / len(record["sr"])
-        print(f"{name}: SR {sr:.3f}", flush=True)
+def main(run: Path) -> int:
+    """Evaluate ``run`` at its levels; 0, or 2 with a one-line reason on stderr."""
+    try:
+        trainer, state, chunk = runner.restore(run)
+        trained = tuple(sorted(set(trainer.config.task) & set(VARIANT_FIELDS)))
+        if trained not in LEVELS:
+            raise ConfigError(f"no stronger levels for a run trained on {trained}")
+        for name, task in LEVELS[trained].items():
+            changed = with_variants(trainer.config.task, task)
+            flown = runner.reconfigured(trainer, f"level {name}", task=changed)
+            step = chunk * trainer.config.chunk_steps
+            record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
+            (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
+            print(f"{name}: SR {sum(record['sr']) / len(record['sr']):.3f}", flush=True)
+    except (ConfigError, RunDirError, FileNotFoundError) as e:
+        print(f"stress.py: error: {e}", file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]))
+    if len(sys.argv) != 2:
+        print(__doc__, file=sys.stderr)
+        sys.exit(2)
+    sys.exit(main(Path(sys.argv[1])))
