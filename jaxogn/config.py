@@ -285,14 +285,19 @@ def task_preset(name: str) -> dict:
     return copy.deepcopy(TASK_PRESETS[name])
 
 
-def with_variants(task: dict, variants: dict) -> dict:
-    """A run's ``TrainConfig.task`` with its variant fields (``wind``, ``target_motion``,
-    ``obstacles``, ``randomisation``) replaced by ``variants`` (e.g. ``task_preset(name)``),
-    and its other overrides (targets, episode time, ...) kept, so that a run evaluated
-    under a variant keeps its protocol. A fresh dict."""
+def variant_fields(task: dict) -> tuple[str, ...]:
+    """The variant fields (``wind``, ``target_motion``, ``obstacles``, ``randomisation``)
+    that a ``TrainConfig.task`` turns on, sorted; ``()`` for the paper's task."""
     from jaxogn.task.variants import VARIANT_FIELDS
 
-    kept = {k: v for k, v in task.items() if k not in VARIANT_FIELDS}
+    return tuple(sorted(set(task) & set(VARIANT_FIELDS)))
+
+
+def with_variants(task: dict, variants: dict) -> dict:
+    """A run's ``TrainConfig.task`` with its variant fields replaced by ``variants``
+    (e.g. ``task_preset(name)``), and its other overrides (targets, episode time, ...)
+    kept, so that a run evaluated under a variant keeps its protocol. A fresh dict."""
+    kept = {k: v for k, v in task.items() if k not in variant_fields(task)}
     return copy.deepcopy(kept | variants)
 
 

@@ -142,9 +142,9 @@ def cmd_eval(args) -> int:
     if args.trials is not None:
         changes["eval_trials"] = args.trials
     if args.task is not None:
-        from jaxogn.config import task_preset, with_variants
+        from jaxogn.config import task_preset
 
-        changes["task"] = with_variants(trainer.config.task, task_preset(args.task))
+        changes["variants"] = task_preset(args.task)
     if changes:
         trainer = runner.reconfigured(trainer, f"--task {args.task}", **changes)
     results = trainer.evaluate(state)

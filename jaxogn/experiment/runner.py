@@ -21,7 +21,7 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxogn.config import ConfigError, TrainConfig, validate
+from jaxogn.config import ConfigError, TrainConfig, validate, with_variants
 from jaxogn.experiment import interrupt, sweep_summary
 from jaxogn.experiment.interrupt import Interrupted
 from jaxogn.experiment.progress import CpuEstimate
@@ -320,15 +320,19 @@ def restore(
     return trainer, state, chunk
 
 
-def reconfigured(trainer: Trainer, what: str, **changes) -> Trainer:
-    """``trainer`` rebuilt with ``TrainConfig`` fields changed (e.g. ``task``,
-    ``eval_trials``), to evaluate a state it saved under other conditions.
+def reconfigured(trainer: Trainer, what: str, variants: dict | None = None, **changes) -> Trainer:
+    """``trainer`` rebuilt with ``TrainConfig`` fields changed (e.g. ``eval_trials``) and,
+    given ``variants``, its task's variant fields swapped for them (``with_variants``:
+    the run's targets and episode time stay), to evaluate a state it saved under other
+    conditions.
 
     Raises:
         ConfigError: the changed config is invalid, or its env observes another number
             of inputs than the trained agent takes (``what`` names the change in the
             message, e.g. ``"--task obstacles"``).
     """
+    if variants is not None:
+        changes["task"] = with_variants(trainer.config.task, variants)
     new = make_train(validate(dataclasses.replace(trainer.config, **changes)))
     if new.env.obs_dim != trainer.env.obs_dim:
         raise ConfigError(

@@ -18,14 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from jaxogn.analysis.stats import mean_interval
-from jaxogn.config import TASK_PRESETS
-from jaxogn.task.variants import VARIANT_FIELDS
+from jaxogn.config import TASK_PRESETS, variant_fields
 
 
 def trained_on(config: dict) -> str:
     """The ``--task`` preset whose variant fields a run's config turns on."""
-    variants = set(config["task"]) & set(VARIANT_FIELDS)
-    return next(name for name, preset in TASK_PRESETS.items() if set(preset) == variants)
+    variants = variant_fields(config["task"])
+    return next(name for name, preset in TASK_PRESETS.items() if variant_fields(preset) == variants)
 
 
 def records(run: Path, trained: str) -> dict[str, dict]:

@@ -17,10 +17,9 @@ import json
 import sys
 from pathlib import Path
 
-from jaxogn.config import ConfigError, with_variants
+from jaxogn.config import ConfigError, variant_fields
 from jaxogn.experiment import runner
 from jaxogn.experiment.rundir import RunDirError
-from jaxogn.task.variants import VARIANT_FIELDS
 
 #: Stronger wind and faster targets than the presets' 0.2-0.5 and 0.05-0.15 (m/s).
 WIND = {
@@ -50,13 +49,12 @@ def main(run: Path) -> int:
     """Evaluate ``run`` at its levels; 0, or 2 with a one-line reason on stderr."""
     try:
         trainer, state, chunk = runner.restore(run)
-        trained = tuple(sorted(set(trainer.config.task) & set(VARIANT_FIELDS)))
+        trained = variant_fields(trainer.config.task)
         if trained not in LEVELS:
             raise ConfigError(f"no stronger levels for a run trained on {trained}")
-        for name, task in LEVELS[trained].items():
-            changed = with_variants(trainer.config.task, task)
-            flown = runner.reconfigured(trainer, f"level {name}", task=changed)
-            step = chunk * trainer.config.chunk_steps
+        step = chunk * trainer.config.chunk_steps
+        for name, variants in LEVELS[trained].items():
+            flown = runner.reconfigured(trainer, f"level {name}", variants=variants)
             record = runner.eval_record(flown, flown.evaluate(state), chunk, step)
             (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
             print(f"{name}: SR {sum(record['sr']) / len(record['sr']):.3f}", flush=True)
