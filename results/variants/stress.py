@@ -1,6 +1,7 @@
 """A trained run flown under stronger variants than the presets: a paper-task run under
-stronger wind and faster targets, a run trained on wind (moving targets) under the same
-stronger wind (faster targets), an obstacles run among more and wider cylinders.
+stronger wind, faster targets and wider randomisation, a run trained on wind (moving
+targets, randomisation) under the same stronger wind (faster targets, wider
+randomisation), an obstacles run among more and wider cylinders.
 
     python results/variants/stress.py RUN     # writes RUN/<level>.npz.json per level
 
@@ -30,13 +31,30 @@ MOVING_TARGET = {
     "moving-target-0.2-0.3": {"target_motion": {"speed": (0.2, 0.3)}},
     "moving-target-0.4-0.5": {"target_motion": {"speed": (0.4, 0.5)}},
 }
+#: Randomisation about twice the preset's width: mass and thrust x0.8-1.2 (preset
+#: 0.9-1.1), motor tau x0.5-2.0 (0.75-1.5), drag x0.25-2.0 (0.5-1.5), observation noise
+#: std 0-0.04 (0-0.02), action latency 0-4 control periods (0-2; 4 is the most below
+#: ``EnvParams.k_min`` = 5).
+RANDOMISED = {
+    "randomised-wide": {
+        "randomisation": {
+            "mass": (0.8, 1.2),
+            "thrust": (0.8, 1.2),
+            "motor_tau": (0.5, 2.0),
+            "drag": (0.25, 2.0),
+            "sensor_noise": (0.0, 0.04),
+            "latency": (0, 4),
+        }
+    },
+}
 #: Task a run was trained on (its ``config.task``'s variant fields) -> level name ->
 #: variant fields; a run trained on a variant is flown at that variant's levels alone.
 #: Obstacles: more cylinders than the preset's 3 (radius 0.05-0.15 m), and wider ones.
 LEVELS = {
-    (): WIND | MOVING_TARGET,
+    (): WIND | MOVING_TARGET | RANDOMISED,
     ("wind",): WIND,
     ("target_motion",): MOVING_TARGET,
+    ("randomisation",): RANDOMISED,
     ("obstacles",): {
         "obstacles-5": {"obstacles": {"count": 5}},
         "obstacles-8": {"obstacles": {"count": 8}},
