@@ -1,7 +1,9 @@
 """A trained run flown under stronger variants than the presets: a paper-task run under
 stronger wind, faster targets and wider randomisation, a run trained on wind (moving
 targets, randomisation) under the same stronger wind (faster targets, wider
-randomisation), an obstacles run among more and wider cylinders.
+randomisation), an obstacles run among more and wider cylinders; a paper-task run also
+under each part of the preset randomisation alone (the dynamics, the observation noise,
+the action latency), to tell which part moves its success.
 
     python results/variants/stress.py RUN     # writes RUN/<level>.npz.json per level
 
@@ -47,11 +49,20 @@ RANDOMISED = {
         }
     },
 }
+#: The preset randomisation's parts, each alone (the others zero-width).
+_STILL = {"mass": (1.0, 1.0), "thrust": (1.0, 1.0), "motor_tau": (1.0, 1.0), "drag": (1.0, 1.0)}
+RANDOMISED_PARTS = {
+    "randomised-dynamics-only": {
+        "randomisation": {"sensor_noise": (0.0, 0.0), "latency": (0, 0)},
+    },
+    "randomised-noise-only": {"randomisation": _STILL | {"latency": (0, 0)}},
+    "randomised-latency-only": {"randomisation": _STILL | {"sensor_noise": (0.0, 0.0)}},
+}
 #: Task a run was trained on (its ``config.task``'s variant fields) -> level name ->
 #: variant fields; a run trained on a variant is flown at that variant's levels alone.
 #: Obstacles: more cylinders than the preset's 3 (radius 0.05-0.15 m), and wider ones.
 LEVELS = {
-    (): WIND | MOVING_TARGET | RANDOMISED,
+    (): WIND | MOVING_TARGET | RANDOMISED | RANDOMISED_PARTS,
     ("wind",): WIND,
     ("target_motion",): MOVING_TARGET,
     ("randomisation",): RANDOMISED,
