@@ -297,7 +297,8 @@ def with_variants(task: dict, variants: dict) -> dict:
     """A run's ``TrainConfig.task`` with its variant fields replaced by ``variants``
     (e.g. ``task_preset(name)``), and its other overrides (targets, episode time, ...)
     kept, so that a run evaluated under a variant keeps its protocol. A fresh dict."""
-    kept = {k: v for k, v in task.items() if k not in variant_fields(task)}
+    swapped = variant_fields(task)
+    kept = {k: v for k, v in task.items() if k not in swapped}
     return copy.deepcopy(kept | variants)
 
 

@@ -49,14 +49,26 @@ RANDOMISED = {
         }
     },
 }
-#: The preset randomisation's parts, each alone (the others zero-width).
-_STILL = {"mass": (1.0, 1.0), "thrust": (1.0, 1.0), "motor_tau": (1.0, 1.0), "drag": (1.0, 1.0)}
+#: The preset randomisation's parts, each alone: every other field zero-width, the
+#: part's own fields left out so that they keep the preset's ranges.
+_ZERO_WIDTH = {
+    "mass": (1.0, 1.0),
+    "thrust": (1.0, 1.0),
+    "motor_tau": (1.0, 1.0),
+    "drag": (1.0, 1.0),
+    "sensor_noise": (0.0, 0.0),
+    "latency": (0, 0),
+}
+_PARTS = {
+    "dynamics": ("mass", "thrust", "motor_tau", "drag"),
+    "noise": ("sensor_noise",),
+    "latency": ("latency",),
+}
 RANDOMISED_PARTS = {
-    "randomised-dynamics-only": {
-        "randomisation": {"sensor_noise": (0.0, 0.0), "latency": (0, 0)},
-    },
-    "randomised-noise-only": {"randomisation": _STILL | {"latency": (0, 0)}},
-    "randomised-latency-only": {"randomisation": _STILL | {"sensor_noise": (0.0, 0.0)}},
+    f"randomised-{part}-only": {
+        "randomisation": {k: v for k, v in _ZERO_WIDTH.items() if k not in fields}
+    }
+    for part, fields in _PARTS.items()
 }
 #: Task a run was trained on (its ``config.task``'s variant fields) -> level name ->
 #: variant fields; a run trained on a variant is flown at that variant's levels alone.
