@@ -17,8 +17,8 @@
 # its name (td3, sac, dqn, sac-amelpredsto, ...: its record, SEEDS or GRID_SEEDS seeds);
 # fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
 # repr_coef x repr_target_sample x repr_min_std); ablation-b128 (repr_coef at batch 128);
-# robustness (the fast runs evaluated under the task variants); variants (trained on
-# each); other-envs (Brax). A file SCRATCH/skip_NAME
+# robustness (the fast runs flown under the other presets and at the stress levels);
+# variants (trained on each, then flown); other-envs (Brax). A file SCRATCH/skip_NAME
 # makes the loop pass over step NAME.
 #
 # The device lacks some dependencies: carry wheels (py3.12, manylinux) of distrax,
@@ -75,7 +75,8 @@ step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
 }
 pack() { # pack NAME DIR [full]: metrics, config (and eval npz if full) of the runs under DIR
     local name=$1 dir=$2 part="$S/packed/.$1.part" files
-    files=$(cd "$dir" && find . -name metrics.jsonl -o -name config.json -o -name sweep.csv)
+    files=$(cd "$dir" && find . -name metrics.jsonl -o -name config.json -o -name sweep.csv \
+        -o -name '*.npz.json')
     [ "${3:-}" = full ] && files="$files $(cd "$dir" && find . -path '*/eval/*.npz')"
     tar czf "$part" -C "$dir" $files "../../logs/$name.log" 2>>"$S/stages.log"
     if [ "$(stat -c %s "$part")" -gt 15000000 ]; then # over the trip's limit: last eval only
@@ -95,6 +96,21 @@ ablate() { # ablate NAME SWEEP [ARGS...]: a TD3-AmelPredSto sweep at the ablatio
         --seeds "$SEEDS" $RUN $ABLATION_RUN "$@" --out "$S/runs/$name" --no-progress \
         --sweep "$sweep"
     pack "$name" "$S/runs/$name"
+}
+fly() { # fly NAME RUN TASK: RUN (trained on TASK) evaluated on the other presets it can
+    # fly (a paper run on wind, moving-target, randomised; a variant run on paper; an
+    # obstacles run, whose observation has the ranger, on none) and at its stress levels,
+    # each record RUN/<task or level>.npz.json (results/variants/make_table.py reads them)
+    local name=$1 run=$2 t
+    case $3 in
+    paper) set -- wind moving-target randomised ;;
+    obstacles) set -- ;;
+    *) set -- paper ;;
+    esac
+    for t in "$@"; do
+        step "$name-$t" $CLI eval "$run" --task "$t" --out "$run/$t.npz"
+    done
+    step "$name-stress" python results/variants/stress.py "$run"
 }
 choose_flags() { # the faster of the two probes' XLA flags, into $S/xla_flags
     python - "$S" <<'EOF'
@@ -152,21 +168,18 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         ;;
     robustness) # the fast-preset paper runs (step fast) flown under each variant
         for m in td3-none td3-amelpred-sto; do
-            for t in wind moving-target randomised; do
-                step "robust-$m-$t" $CLI eval "$S/runs/fast-$m" --task "$t" \
-                    --out "$S/runs/robust-$m-$t.npz"
-            done
+            fly "robust-$m" "$S/runs/fast-$m" paper
+            pack "robust-$m" "$S/runs/fast-$m"
         done
-        tar czf "$S/packed/.robustness.part" -C "$S" $(cd "$S" && ls logs/robust-*.log)
-        mv "$S/packed/.robustness.part" "$S/packed/robustness.tgz"
         ;;
-    variants) # TD3 and TD3-AmelPredSto trained on each variant (fast preset)
-        for t in wind moving-target obstacles randomised; do
-            for m in td3:none td3:amelpred-sto; do
+    variants) # TD3-AmelPredSto, then TD3, trained on each variant (fast preset), flown
+        for m in td3:amelpred-sto td3:none; do
+            for t in wind moving-target obstacles randomised; do
                 n="variant-$t-${m/:/-}"
                 step "$n" $CLI train --algo "${m%%:*}" --repr "${m##*:}" --task "$t" \
                     --preset "$([ -n "${SMOKE:-}" ] && echo smoke || echo fast)" $FAST_RUN \
                     --out "$S/runs/$n" --no-progress
+                fly "fly-$n" "$S/runs/$n" "$t"
                 pack "$n" "$S/runs/$n"
             done
         done
