@@ -18,7 +18,8 @@
 # fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
 # repr_coef x repr_target_sample x repr_min_std); ablation-b128 (repr_coef at batch 128);
 # robustness (the fast runs flown under the other presets and at the stress levels);
-# variants (trained on each, then flown); other-envs (Brax). A file SCRATCH/skip_NAME
+# variants (trained on each, then flown); variant-bench (env cost, expert SR per
+# variant); other-envs (Brax). A file SCRATCH/skip_NAME
 # makes the loop pass over step NAME.
 #
 # The device lacks some dependencies: carry wheels (py3.12, manylinux) of distrax,
@@ -61,7 +62,7 @@ fi
 # what is left (2026-12-16): the DQN family's records came from the CPU, but DQN's GPU
 # time is still wanted; fast and the 8-point ablation are done
 DEFAULT_STEPS=probe,sac,dqn,ablation-b128,sac-amelpredsto,td3-amelpreddet,sac-amelpreddet
-DEFAULT_STEPS+=,td3-spr,sac-spr,td3-ni,td3-tc,sac-tc,fast,robustness,variants,other-envs
+DEFAULT_STEPS+=,td3-spr,sac-spr,td3-ni,td3-tc,sac-tc,fast,robustness,variants,variant-bench,other-envs
 
 log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
 step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
@@ -183,6 +184,16 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
                 pack "$n" "$S/runs/$n"
             done
         done
+        ;;
+    variant-bench) # each variant's env cost over the paper task; the expert's SR per variant
+        step variant-bench python -m benchmarks.env_throughput --sizes 1,1024,16384 \
+            --backend analytic --steps 50 --repeats 3 \
+            --task paper,wind,moving-target,obstacles,randomised --out "$S/json/variant_env.json"
+        step expert-variants python -m benchmarks.expert_variants \
+            --task paper,wind,moving-target,obstacles,randomised --out "$S/json/expert.json"
+        tar czf "$S/packed/.variant-bench.part" -C "$S" json/variant_env.json json/expert.json \
+            logs/variant-bench.log logs/expert-variants.log
+        mv "$S/packed/.variant-bench.part" "$S/packed/variant-bench.tgz"
         ;;
     other-envs) # needs brax (+ mujoco, mujoco-mjx) wheels on the device
         step other-envs python -m benchmarks.other_envs --out "$S/json/other_envs.json"
