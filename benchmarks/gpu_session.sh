@@ -74,15 +74,17 @@ step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
     rc=$?
     log "end $name rc=$rc $(($(date +%s) - t0)) s"
 }
-pack() { # pack NAME DIR [full]: metrics, config (and eval npz if full) of the runs under DIR
-    local name=$1 dir=$2 part="$S/packed/.$1.part" files
+pack() { # pack NAME DIR [full]: metrics, config, evaluation records (and eval npz if full)
+    # of the runs under DIR, with the logs of step NAME and of its sub-steps NAME.*
+    local name=$1 dir=$2 part="$S/packed/.$1.part" files logs
     files=$(cd "$dir" && find . -name metrics.jsonl -o -name config.json -o -name sweep.csv \
         -o -name '*.npz.json')
     [ "${3:-}" = full ] && files="$files $(cd "$dir" && find . -path '*/eval/*.npz')"
-    tar czf "$part" -C "$dir" $files "../../logs/$name.log" 2>>"$S/stages.log"
+    logs=$(cd "$dir" && ls "../../logs/$name.log" "../../logs/$name".*.log 2>/dev/null)
+    tar czf "$part" -C "$dir" $files $logs 2>>"$S/stages.log"
     if [ "$(stat -c %s "$part")" -gt 15000000 ]; then # over the trip's limit: last eval only
         files=$(cd "$dir" && find . -name metrics.jsonl -o -name config.json -o -name '*_0450000.npz')
-        tar czf "$part" -C "$dir" $files "../../logs/$name.log" 2>>"$S/stages.log"
+        tar czf "$part" -C "$dir" $files $logs 2>>"$S/stages.log"
     fi
     mv "$part" "$S/packed/$name.tgz" # whole files only: --ship may copy at any moment
 }
@@ -109,9 +111,9 @@ fly() { # fly NAME RUN TASK: RUN (trained on TASK) evaluated on the other preset
     *) set -- paper ;;
     esac
     for t in "$@"; do
-        step "$name-$t" $CLI eval "$run" --task "$t" --out "$run/$t.npz"
+        step "$name.$t" $CLI eval "$run" --task "$t" --out "$run/$t.npz"
     done
-    step "$name-stress" python results/variants/stress.py "$run"
+    step "$name.stress" python results/variants/stress.py "$run"
 }
 choose_flags() { # the faster of the two probes' XLA flags, into $S/xla_flags
     python - "$S" <<'EOF'
@@ -180,7 +182,7 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
                 step "$n" $CLI train --algo "${m%%:*}" --repr "${m##*:}" --task "$t" \
                     --preset "$([ -n "${SMOKE:-}" ] && echo smoke || echo fast)" $FAST_RUN \
                     --out "$S/runs/$n" --no-progress
-                fly "fly-$n" "$S/runs/$n" "$t"
+                fly "$n" "$S/runs/$n" "$t"
                 pack "$n" "$S/runs/$n"
             done
         done
