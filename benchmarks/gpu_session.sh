@@ -132,6 +132,7 @@ print(us, "->", best)
 EOF
 }
 
+TASKS=paper,wind,moving-target,obstacles,randomised # the --task presets
 CMDBUF="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL"
 CMDBUF+=" --xla_gpu_graph_min_graph_size=1"
 echo "$CMDBUF" >"$S/flags_profile_cmdbuf"
@@ -190,9 +191,9 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
     variant-bench) # each variant's env cost over the paper task; the expert's SR per variant
         step variant-bench python -m benchmarks.env_throughput --sizes 1,1024,16384 \
             --backend analytic --steps 50 --repeats 3 \
-            --task paper,wind,moving-target,obstacles,randomised --out "$S/json/variant_env.json"
-        step expert-variants python -m benchmarks.expert_variants \
-            --task paper,wind,moving-target,obstacles,randomised --out "$S/json/expert.json"
+            --task "$TASKS" --out "$S/json/variant_env.json"
+        step expert-variants python -m benchmarks.expert_variants --task "$TASKS" \
+            --out "$S/json/expert.json"
         tar czf "$S/packed/.variant-bench.part" -C "$S" json/variant_env.json json/expert.json \
             logs/variant-bench.log logs/expert-variants.log
         mv "$S/packed/.variant-bench.part" "$S/packed/variant-bench.tgz"
