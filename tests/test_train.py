@@ -239,7 +239,10 @@ NEAR_TARGET = {"targets": [[0.6, 0.0, 1.0]], "episode_time": 12.0}
 def test_smoke_training_beats_random_policy(algo):
     agent = {"batch_size": 128, "hidden": (64, 64), "gradient_steps": 2}
     if algo == "dqn":
-        agent.update(target_update_interval=250, train_freq=1)
+        # SB3's DQN rate (1e-4) is for 10^5-10^6 steps: at 8 000 steps it leaves the
+        # outcome to the seed (base seeds 0/1/2 gave -7.9/-1.7/-5.3 against the -6.1
+        # needed). At 1e-3 they gave 8.0/1.1/1.0 (DTS <= 0.06 against 0.30).
+        agent.update(target_update_interval=250, train_freq=1, lr=1e-3)
     cfg = make_config(
         algo,
         "none",
