@@ -1,6 +1,7 @@
 """The fused train loop (no conditional inside an iteration) against the reference
 loop (``lax.cond`` gates): the same metrics and parameters from the same seed, for
-every algorithm x representation pair; and the static schedule of its scan body."""
+pairs that cover every algorithm and every representation; and the static schedule of
+its scan body."""
 
 from __future__ import annotations
 
@@ -13,7 +14,25 @@ from jaxogn.config import make_config
 from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, REPRS
 from jaxogn.training.trainer import Schedule, make_train, schedule
 
-PAIRS = [(a, r) for a in ALGOS for r in REPRS if not (a == "dqn" and r in CONTINUOUS_ONLY_REPRS)]
+#: Every algorithm bare and with a representation, every representation at least once,
+#: AmelPredSto under the hard (DQN) and the soft (TD3) target update. Each pair compiles
+#: both loops (~90 s on a 2-core CI machine); that every one of the 13 pairs trains is
+#: test_representation_training's job.
+PAIRS = [
+    ("dqn", "none"),
+    ("dqn", "amelpred-sto"),
+    ("td3", "none"),
+    ("td3", "amelpred-sto"),
+    ("td3", "spr"),
+    ("sac", "none"),
+    ("sac", "amelpred-det"),
+    ("sac", "ni"),
+]
+
+
+def test_pairs_cover_every_algorithm_and_representation():
+    assert {a for a, _ in PAIRS} == set(ALGOS) and {r for _, r in PAIRS} == set(REPRS)
+    assert not {r for a, r in PAIRS if a == "dqn"} & set(CONTINUOUS_ONLY_REPRS)
 
 
 def _config(algo, rep, **run):
@@ -49,7 +68,7 @@ def test_schedule_falls_back_to_traced_gates_when_unaligned():
 #: Pairs whose trained policies also fly the evaluation (one per algorithm: the
 #: evaluation program is the same for both loops, so it only checks that the trained
 #: parameters' small differences stay small in closed loop; compiling it costs CI time).
-EVALUATED = {("td3", "amelpred-sto"), ("sac", "none"), ("dqn", "amelpred-det")}
+EVALUATED = {("td3", "amelpred-sto"), ("sac", "none"), ("dqn", "amelpred-sto")}
 
 
 def _run(config, loop, evaluate=True):
