@@ -1,8 +1,18 @@
-"""Shared test setup: a persistent JAX compilation cache and env-state builders."""
+"""Shared test setup: cheaper XLA:CPU compiles, a persistent JAX compilation cache and
+env-state builders."""
 
 from __future__ import annotations
 
 import os
+
+# Most of CI's time is XLA:CPU compiling small programs. LLVM's expensive passes cost
+# ~15 % of a compile-bound test (fused loop, td3-none: 49 -> 41 s) and nothing at run
+# time (10 000 steps x 1 024 envs: 144 -> 135 s); float semantics are unchanged (no
+# fast math). Set before JAX starts; the subprocesses tests start inherit it.
+os.environ["XLA_FLAGS"] = (
+    os.environ.get("XLA_FLAGS", "") + " --xla_llvm_disable_expensive_passes=true"
+).strip()
+
 from types import SimpleNamespace
 
 import jax
