@@ -237,12 +237,14 @@ NEAR_TARGET = {"targets": [[0.6, 0.0, 1.0]], "episode_time": 12.0}
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["dqn", "td3", "sac"])
 def test_smoke_training_beats_random_policy(algo):
-    agent = {"batch_size": 128, "hidden": (64, 64), "gradient_steps": 2}
+    # Adam at 1e-3 (TD3's default) for all three: SB3's DQN 1e-4 and SAC 3e-4 are rates
+    # for 10^5-10^6 steps, and at 8 000 they leave the verdict to the seed. Base seeds
+    # 0/1/2 (mean return; needed: DQN > -6.1, SAC > -11.4): DQN -7.9/-1.7/-5.3 at 1e-4,
+    # 8.0/1.1/1.0 at 1e-3; SAC -8.8/-12.6/-10.5 (DTS 0.46/0.47/0.46, needed < 0.465) at
+    # 3e-4, -6.2/-2.0/-2.8 (DTS 0.30/0.07/0.05) at 1e-3; TD3 -9.0/-6.5/-2.9.
+    agent = {"batch_size": 128, "hidden": (64, 64), "gradient_steps": 2, "lr": 1e-3}
     if algo == "dqn":
-        # SB3's DQN rate (1e-4) is for 10^5-10^6 steps: at 8 000 steps it leaves the
-        # outcome to the seed (base seeds 0/1/2 gave -7.9/-1.7/-5.3 against the -6.1
-        # needed). At 1e-3 they gave 8.0/1.1/1.0 (DTS <= 0.06 against 0.30).
-        agent.update(target_update_interval=250, train_freq=1, lr=1e-3)
+        agent.update(target_update_interval=250, train_freq=1)
     cfg = make_config(
         algo,
         "none",
