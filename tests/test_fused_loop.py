@@ -16,7 +16,7 @@ from jaxogn.training.trainer import Schedule, make_train, schedule
 
 #: Every algorithm bare and with a representation, every representation at least once,
 #: AmelPredSto under the hard (DQN) and the soft (TD3) target update. Each pair compiles
-#: both loops (~90 s on a 2-core CI machine); that every one of the 13 pairs trains is
+#: both loops (60-140 s on a 2-core CI machine); that every one of the 13 pairs trains is
 #: test_representation_training's job.
 PAIRS = [
     ("dqn", "none"),
