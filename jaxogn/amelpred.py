@@ -112,4 +112,13 @@ class AmelPredSto(LatentRepresentation):
         mu_next, sigma_next = jax.lax.stop_gradient(self._distribution(target, next_obs, hparams))
         loss = jnp.mean(diagonal_gaussian_kl(mu_next, sigma_next, mu_hat, sigma_hat))
         metrics = {"repr_sigma": jnp.mean(sigma), "repr_sigma_min": jnp.min(sigma), "repr_kl": loss}
-        return jnp.tanh(u), loss, metrics
+        own = gaussian_sample(mu, sigma, jax.random.fold_in(key, 1))
+        critic_u = jnp.where(self._separate_samples(hparams) > 0.5, own, u)
+        return jnp.tanh(critic_u), loss, metrics
+
+    def _separate_samples(self, hparams: dict | None):
+        """1 (the critic's z is a sample of its own) or 0 (the loss's sample): the run's
+        ``repr_separate_samples`` (traced in a sweep), else the config's."""
+        if hparams is None:
+            return float(self.config.separate_samples)
+        return hparams["repr_separate_samples"]

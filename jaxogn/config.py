@@ -12,6 +12,7 @@ import copy
 import dataclasses
 from dataclasses import dataclass, field
 
+from jaxogn import protocol as protocols
 from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, OBSERVATIONS, REPRS, Method
 
 PRESETS = ("paper", "fast", "smoke")
@@ -48,13 +49,20 @@ TASK_HELP = {
 }
 
 
-#: Per-run hyperparameters: name -> (config section, field). ``lr`` is the actor's,
+#: Per-run hyperparameters: name -> (config section, field); section 'task' is a
+#: ``TaskParams`` field (``TrainConfig.task``, OGN only). ``lr`` is the actor's,
 #: critic's and SAC temperature's Adam rate, ``repr_lr`` the representation's; ``tau``
 #: the actor/critic target rate, ``repr_tau`` the target encoder's; ``repr_coef`` the
 #: representation loss weight; ``gamma`` the discount; ``repr_min_std`` AmelPredSto's
-#: sigma floor and ``repr_target_sample`` (1 or 0, ``BOOLEAN_HPARAMS``) whether its
-#: target features are a sample. They are leaves of each run's
-#: ``AgentState.hparams`` (not program constants), so a sweep shares one program.
+#: sigma floor. The switches (1 or 0, ``BOOLEAN_HPARAMS``): ``repr_target_sample``
+#: whether AmelPredSto's target features are a sample, ``repr_critic_grad`` whether the
+#: critic's gradient reaches the encoder, ``repr_target_delayed`` whether the target
+#: encoder moves with the actor step, ``repr_separate_samples`` whether AmelPredSto's
+#: critic and loss draw their own samples, ``authors_init`` the authors'
+#: initialisation, and the task's ``success_truncates``, ``authors_reward``,
+#: ``authors_success``, ``still_consecutive`` and ``normalise_obs``
+#: (``jaxogn.protocol``). They are leaves of each run's ``AgentState.hparams`` (not
+#: program constants), so a sweep shares one program.
 HPARAMS = {
     "lr": ("agent", "lr"),
     "repr_lr": ("repr", "lr"),
@@ -64,8 +72,28 @@ HPARAMS = {
     "gamma": ("agent", "gamma"),
     "repr_min_std": ("repr", "min_std"),
     "repr_target_sample": ("repr", "target_sample"),
+    "repr_critic_grad": ("repr", "critic_grad"),
+    "repr_target_delayed": ("repr", "target_delayed"),
+    "repr_separate_samples": ("repr", "separate_samples"),
+    "authors_init": ("agent", "authors_init"),
+    "success_truncates": ("task", "success_truncates"),
+    "authors_reward": ("task", "authors_reward"),
+    "authors_success": ("task", "authors_success"),
+    "still_consecutive": ("task", "still_consecutive"),
+    "normalise_obs": ("task", "normalise_obs"),
 }
-BOOLEAN_HPARAMS = ("repr_target_sample",)
+BOOLEAN_HPARAMS = (
+    "repr_target_sample",
+    "repr_critic_grad",
+    "repr_target_delayed",
+    "repr_separate_samples",
+    "authors_init",
+    "success_truncates",
+    "authors_reward",
+    "authors_success",
+    "still_consecutive",
+    "normalise_obs",
+)
 
 
 class ConfigError(ValueError):
@@ -89,6 +117,14 @@ class ReprConfig:
         target_sample: AmelPredSto's TD targets and actor inputs from the target
             encoder use tanh(a reparameterised sample), sb3-srl's ``target_forward_z``
             default (the paper's preset); False uses tanh(mu).
+        critic_grad: the critic's gradient reaches the encoder (the paper's joint
+            optimisation); False stops it at the encoder's output (sb3-srl's TD3 before
+            2025-07-16, whose critic saw a ``dist.sample()``), so the representation
+            loss alone trains the encoder.
+        target_delayed: the target encoder moves with the actor step (TD3: every
+            ``policy_delay`` updates, the authors' code) instead of after every update.
+        separate_samples: AmelPredSto's critic input and its loss's transition input
+            are two samples of the encoder (the authors' code) instead of one.
     """
 
     kind: str = "none"
@@ -101,6 +137,9 @@ class ReprConfig:
     temperature: float = 0.1
     min_std: float = 1e-5
     target_sample: bool = True
+    critic_grad: bool = True
+    target_delayed: bool = False
+    separate_samples: bool = False
 
     @staticmethod
     def defaults(kind: str) -> ReprConfig:
@@ -131,6 +170,10 @@ class AgentConfig:
             the total steps).
         log_std_min, log_std_max, init_alpha, target_entropy: SAC (target entropy
             None = -dim(A)).
+        authors_init: initialise as the authors' code (``jaxogn.nn.authors_init``):
+            PyTorch's default for actor and critic layers, orthogonal gain 1 and zero
+            biases for the representation's; False: orthogonal gain sqrt 2 (hidden) and
+            1 (outputs), zero biases.
     """
 
     algo: str = "td3"
@@ -154,6 +197,7 @@ class AgentConfig:
     log_std_max: float = 2.0
     init_alpha: float = 1.0
     target_entropy: float | None = None
+    authors_init: bool = False
 
     @staticmethod
     def defaults(algo: str, with_repr: bool = False) -> AgentConfig:
@@ -197,7 +241,12 @@ class TrainConfig:
         buffer_capacity: replay transitions per seed.
         eval_chunks: chunks (1-based) after which to evaluate.
         eval_trials: evaluation episodes per target and seed (OGN), per seed (other envs).
+        eval_max_steps: agent steps an OGN evaluation episode may take (the authors'
+            cap; an episode still running then counts as not reached); None = the
+            whole episode time.
         preset: the preset this config came from (for the record).
+        protocol: the protocol this config came from (``jaxogn.protocol``: 'paper',
+            'authors' or 'authors:FIELD,...'; for the record).
     """
 
     agent: AgentConfig = field(default_factory=AgentConfig)
@@ -215,7 +264,9 @@ class TrainConfig:
     buffer_capacity: int = 65_536
     eval_chunks: tuple[int, ...] = (5, 10, 20, 35, 50)
     eval_trials: int = 10
+    eval_max_steps: int | None = None
     preset: str = "paper"
+    protocol: str = "paper"
 
     @property
     def num_chunks(self) -> int:
@@ -302,10 +353,22 @@ def with_variants(task: dict, variants: dict) -> dict:
     return copy.deepcopy(kept | variants)
 
 
-def hparams_of(agent: AgentConfig, representation: ReprConfig) -> dict[str, float]:
-    """The ``HPARAMS`` values of a config."""
-    sections = {"agent": agent, "repr": representation}
-    return {name: float(getattr(sections[s], f)) for name, (s, f) in HPARAMS.items()}
+def hparams_of(
+    agent: AgentConfig, representation: ReprConfig, task: dict | None = None
+) -> dict[str, float]:
+    """The ``HPARAMS`` values of a config (``task``: its ``TrainConfig.task``; the task
+    switches take ``TaskParams``' defaults where it does not set them)."""
+    from jaxogn.task.params import TaskParams
+
+    sections = {"agent": agent, "repr": representation, "task": TaskParams}
+    task = task or {}
+
+    def value(section: str, name: str) -> float:
+        if section == "task" and name in task:
+            return float(task[name])
+        return float(getattr(sections[section], name))
+
+    return {name: value(s, f) for name, (s, f) in HPARAMS.items()}
 
 
 def make_config(
@@ -314,20 +377,33 @@ def make_config(
     preset: str = "paper",
     agent: dict | None = None,
     representation: dict | None = None,
+    protocol: str = "paper",
     **run,
 ) -> TrainConfig:
-    """Resolve defaults: the algorithm's, the representation's, the preset's, then the
-    explicit overrides (``agent`` and ``representation`` dicts, run fields as keywords).
-    Raises ``ConfigError`` with a one-line reason when the result is invalid."""
+    """Resolve defaults: the algorithm's, the representation's, the preset's, the
+    protocol's (``jaxogn.protocol``), then the explicit overrides (``agent`` and
+    ``representation`` dicts, run fields as keywords; a ``task`` dict is merged over
+    the protocol's task fields). Raises ``ConfigError`` with a one-line reason when the
+    result is invalid."""
     _choice("algorithm", algo, ALGOS)
     _choice("representation", repr, REPRS)
     p_run, p_agent, p_repr = _preset_fields(preset, algo)
+    try:
+        proto = protocols.overrides(protocol, algo, repr)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
     base_agent = AgentConfig.defaults(algo, with_repr=repr != "none")
     base_repr = ReprConfig.defaults(repr)
+    run = {**p_run, **proto["run"], **run}
+    run["task"] = {**proto["task"], **run.get("task", {})}
     try:
-        agent_cfg = dataclasses.replace(base_agent, **{**p_agent, **(agent or {})})
-        repr_cfg = dataclasses.replace(base_repr, **{**p_repr, **(representation or {})})
-        cfg = TrainConfig(agent=agent_cfg, repr=repr_cfg, preset=preset, **{**p_run, **run})
+        agent_cfg = dataclasses.replace(
+            base_agent, **{**p_agent, **proto["agent"], **(agent or {})}
+        )
+        repr_cfg = dataclasses.replace(
+            base_repr, **{**p_repr, **proto["repr"], **(representation or {})}
+        )
+        cfg = TrainConfig(agent=agent_cfg, repr=repr_cfg, preset=preset, protocol=protocol, **run)
     except TypeError as e:
         raise ConfigError(f"unknown config field: {e}") from None
     validate(cfg)
@@ -396,7 +472,21 @@ def validate(cfg: TrainConfig) -> TrainConfig:
             f"eval_chunks {cfg.eval_chunks} must be increasing and within 1..{cfg.num_chunks}"
         )
     _check_task(cfg.task)
+    _check_protocol(cfg)
     return cfg
+
+
+def _check_protocol(cfg: TrainConfig) -> None:
+    """A known protocol, a positive evaluation cap (OGN), boolean switches."""
+    try:
+        protocols.parse(cfg.protocol)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    cap = cfg.eval_max_steps
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
+        raise ConfigError(f"eval_max_steps must be an integer >= 1 or None, got {cap!r}")
+    if not isinstance(cfg.agent.authors_init, bool):
+        raise ConfigError(f"authors_init must be true or false, got {cfg.agent.authors_init!r}")
 
 
 def env_family(env: str) -> tuple[str, str]:
@@ -417,7 +507,7 @@ def _check_env(cfg: TrainConfig) -> None:
     if env_family(cfg.env)[0] == "ogn":
         return
     default = TrainConfig()
-    fields = ("observation", "backend", "task")
+    fields = ("observation", "backend", "task", "eval_max_steps")
     changed = [f for f in fields if getattr(cfg, f) != getattr(default, f)]
     if changed:
         raise ConfigError(
@@ -449,8 +539,9 @@ def check_repr_config(r: ReprConfig) -> ReprConfig:
         raise ConfigError(f"repr tau must be in (0, 1], got {r.tau}")
     if r.coef < 0:
         raise ConfigError(f"representation loss weight (coef) must be >= 0, got {r.coef}")
-    if not isinstance(r.target_sample, bool):
-        raise ConfigError(f"target_sample must be true or false, got {r.target_sample!r}")
+    for name in ("target_sample", "critic_grad", "target_delayed", "separate_samples"):
+        if not isinstance(getattr(r, name), bool):
+            raise ConfigError(f"{name} must be true or false, got {getattr(r, name)!r}")
     return r
 
 

@@ -38,7 +38,7 @@ from jaxogn.task.params import (
     action_to_command,
     constrain_command,
 )
-from jaxogn.task.reward import reward_terms
+from jaxogn.task.reward import authors_shaping, reward_terms
 from jaxogn.task.sensors import OBS_DIMS, observe, safe_norm
 from jaxogn.validation import concrete, require_choice, require_positive
 
@@ -273,7 +273,8 @@ def observation(params: EnvParams, state: EnvState, key=None) -> jnp.ndarray:
         obs = jnp.concatenate([obs, ranger])
     if variant.noise_std is not None:
         obs = obs + variant.noise_std * jax.random.normal(key, obs.shape)
-        obs = jnp.clip(obs, -1.0, 1.0)
+        normalised = jnp.asarray(params.task.normalise_obs, bool)
+        obs = jnp.where(normalised, jnp.clip(obs, -1.0, 1.0), obs)
     return obs
 
 
@@ -357,8 +358,10 @@ def step(key, state: EnvState, action, params: EnvParams):
 
     outside_count = jnp.where(terms["outside"], state.outside_count + 1, 0)
     risk_count = jnp.where(terms["in_risk"], state.risk_count + 1, 0)
-    still = (safe_norm(sim.body.pos - prev_pos) < task.still_distance) & ~terms["in_goal"]
-    still_time = state.still_time + jnp.where(still, dt_step, 0.0)
+    moved = safe_norm(sim.body.pos - prev_pos)
+    still = (moved < task.still_distance) & ~terms["in_goal"]
+    kept = jnp.where(jnp.asarray(task.still_consecutive, bool), 0.0, state.still_time)
+    still_time = jnp.where(still, state.still_time + dt_step, kept)
     time = state.time + dt_step
 
     failures = jnp.stack(
@@ -393,13 +396,10 @@ def step(key, state: EnvState, action, params: EnvParams):
     )
     r_fail = -task.penalty * failed.astype(jnp.float32)
     r_success = task.success_reward * success.astype(jnp.float32)
-    reward = (
-        terms["r_vel"]
-        + task.pose_weight * terms["r_pose"]
-        + terms["r_penalty"]
-        + r_fail
-        + r_success
-    )
+    paper = terms["r_vel"] + task.pose_weight * terms["r_pose"] + terms["r_penalty"]
+    authors = authors_shaping(task, terms, safe_norm(target - prev_pos), moved, still)
+    shaping = jnp.where(jnp.asarray(task.authors_reward, bool), authors, paper)
+    reward = shaping + r_fail + r_success
 
     new_state = EnvState(
         sim=sim,

@@ -34,6 +34,7 @@ import optax
 from flax import struct
 
 from jaxogn.config import HPARAMS, AgentConfig, ReprConfig, hparams_of
+from jaxogn.nn import orthogonal_unit_init, torch_linear_init
 from jaxogn.representations.base import Representation
 
 
@@ -86,6 +87,13 @@ def polyak(online, target, tau):
     return optax.incremental_update(online, target, tau)
 
 
+def gradient_gate(x, keep):
+    """``x`` whose gradient is multiplied by ``keep`` (1: passes, 0: stopped, like
+    ``stop_gradient``); the value is ``x`` exactly."""
+    frozen = jax.lax.stop_gradient(x)
+    return frozen + keep * (x - frozen)
+
+
 def select(pred, new, old):
     """``new`` where the scalar ``pred`` holds, else ``old``, leaf by leaf (a masked
     update without a conditional: both sides are computed)."""
@@ -130,12 +138,34 @@ class Agent:
             raise ValueError(f"hparams must name {sorted(HPARAMS)}, got {sorted(hparams)}")
         hparams = {name: jnp.asarray(hparams[name], jnp.float32) for name in HPARAMS}
         k_algo, k_repr = jax.random.split(key)
+        k_authors = jax.random.fold_in(key, 1)
         params, target = self.algo.init(k_algo, self.repr.latent_dim)
         rp = self.repr.init(k_repr)
-        params = {**params, "repr": rp.online}
-        target = {**target, "repr": rp.target}
+        params = select(
+            hparams["authors_init"] > 0.5,
+            self._authors_init(k_authors, {**params, "repr": rp.online}),
+            {**params, "repr": rp.online},
+        )
+        # every target starts as a copy of its online parameters
+        target = {name: params[name] for name in target}
+        target["repr"] = {name: params["repr"][name] for name in rp.target}
         opt_state = {name: tx.init(params[name]) for name, tx in self._optimisers(hparams).items()}
         return AgentState(params=params, target=target, opt_state=opt_state, hparams=hparams)
+
+    @staticmethod
+    def _authors_init(key, params: dict) -> dict:
+        """``params`` redrawn as the authors' code initialises them (``authors_init``):
+        the representation's Dense layers orthogonal with gain 1 and zero biases, the
+        actor's and critic's as PyTorch's ``nn.Linear``; scalars (SAC's log alpha) kept."""
+        k_repr, k_rest = jax.random.split(key)
+        out = {"repr": orthogonal_unit_init(k_repr, params["repr"])}
+        for i, (name, group) in enumerate(params.items()):
+            if name != "repr":
+                nets = isinstance(group, dict)
+                out[name] = (
+                    torch_linear_init(jax.random.fold_in(k_rest, i), group) if nets else group
+                )
+        return out
 
     def act(self, state: AgentState, obs, key, progress, explore: bool):
         """Actions for a batch of observations (N, obs_dim).
@@ -168,6 +198,7 @@ class Agent:
             z, r_loss, r_metrics = self.repr.forward(
                 online, target["repr"], batch["obs"], batch["action"], batch["next_obs"], k_repr, hp
             )
+            z = gradient_gate(z, hp["repr_critic_grad"])
             q_loss, q_metrics = self.algo.critic_loss(critic, z, batch["action"], y)
             r_metrics = {
                 k if k.startswith("repr") else f"repr_{k}": v for k, v in r_metrics.items()
@@ -183,10 +214,9 @@ class Agent:
         params = {**params, "critic": critic, "repr": online}
         opt_state = {**opt_state, "critic": opt_critic, "repr": opt_repr}
         if self.repr_target_follows_online:
-            target = {
-                **target,
-                "repr": self.repr.update_target(online, target["repr"], hp["repr_tau"]),
-            }
+            # a delayed target encoder (``repr_target_delayed``) moves with the actor step
+            tau = hp["repr_tau"] * (1.0 - hp["repr_target_delayed"])
+            target = {**target, "repr": self.repr.update_target(online, target["repr"], tau)}
         state = state.replace(params=params, target=target, opt_state=opt_state)
         if self.algo.has_actor:
             state, actor_metrics = self._actor_step(state, batch, k_actor, update_index, actor_due)
@@ -247,11 +277,17 @@ class Agent:
             params, opt_state, metrics = self.algo.actor_update(
                 state.params, state.opt_state, z, key, txs
             )
-            tau = state.hparams["tau"]
+            hp = state.hparams
             target = {
                 **state.target,
-                **{n: polyak(params[n], state.target[n], tau) for n in self.algo.soft_targets},
+                **{
+                    n: polyak(params[n], state.target[n], hp["tau"]) for n in self.algo.soft_targets
+                },
             }
+            if self.repr.has_target:
+                tau = hp["repr_tau"] * hp["repr_target_delayed"]
+                repr_target = self.repr.update_target(params["repr"], target["repr"], tau)
+                target = {**target, "repr": repr_target}
             return state.replace(params=params, target=target, opt_state=opt_state), metrics
 
         def skip(state: AgentState):

@@ -6,6 +6,7 @@ import argparse
 
 from jaxogn.config import BACKENDS, PRESET_HELP, PRESETS, TASK_HELP, TASK_PRESETS, ConfigError
 from jaxogn.methods import ALGOS, OBSERVATIONS, REPRS
+from jaxogn.protocol import AUTHORS
 
 EXIT_USAGE = 2
 #: Exit status after Ctrl-C (128 + SIGINT, as shells report it).
@@ -125,6 +126,19 @@ def eval_chunks_help() -> str:
     )
 
 
+def add_protocol_flag(p: argparse.ArgumentParser) -> None:
+    """``--protocol paper|authors|authors:FIELD,...`` (``jaxogn.protocol``)."""
+    fields = "; ".join(f"{f.name}: {f.summary}" for f in AUTHORS)
+    p.add_argument(
+        "--protocol",
+        default="paper",
+        metavar="paper|authors|authors:FIELD,...",
+        help="the paper's text (default paper), the authors' code (authors: every field), "
+        f"or the paper's protocol with some of the authors' fields ({fields}); "
+        "docs/protocols.md cites each in their code",
+    )
+
+
 def add_task_flag(p: argparse.ArgumentParser, default: str | None = "paper") -> None:
     """``--task NAME``: the task preset (``jaxogn.config.TASK_PRESETS``)."""
     what = "; ".join(f"{name}: {text}" for name, text in TASK_HELP.items())
@@ -164,6 +178,7 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
             help="OGN observation: target sensors (ts) or target coordinates (tc) (default ts)",
         )
     p.add_argument("--preset", choices=PRESETS, default="paper", help=preset_help())
+    add_protocol_flag(p)
     add_task_flag(p)
     p.add_argument(
         "--backend",
@@ -237,6 +252,7 @@ def config_from_args(args, algo: str, repr_kind: str, observation: str | None):
         algo,
         repr_kind,
         args.preset,
+        protocol=getattr(args, "protocol", "paper"),
         agent=agent,
         env=env,
         observation=observation or "ts",

@@ -36,6 +36,7 @@ import orbax.checkpoint as ocp
 
 from jaxogn.config import TrainConfig
 from jaxogn.training import distributed
+from jaxogn.training.sweep import normalised
 
 SWEEP_FILE = "sweep.json"
 
@@ -194,7 +195,7 @@ class SweepDir:
         self.writer = writer
         spec = {
             "config": config.to_dict(),
-            "sweep": {k: [float(v) for v in vs] for k, vs in sweep.items()},
+            "sweep": normalised(sweep),
             "points": [name for name, _ in points],
         }
         self._spec = json.loads(json.dumps(spec))  # as read back (tuples become lists)

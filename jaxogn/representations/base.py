@@ -75,6 +75,11 @@ class Representation:
         """Size of z (the critic's and actor's feature size)."""
         return self.obs_dim
 
+    @property
+    def has_target(self) -> bool:
+        """Whether it keeps target copies (a target encoder)."""
+        return bool(self._target_names)
+
     # ---- what subclasses declare
 
     def _modules(self) -> dict[str, tuple[nn.Module, int]]:

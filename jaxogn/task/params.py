@@ -64,7 +64,15 @@ class TaskParams:
         episode_time: truncation time, s.
         success_threshold: pose-product threshold for success.
         success_truncates: end a successful episode as truncated instead of
-            terminated (what the reference code did; off by default).
+            terminated (the authors' env; off by default).
+        authors_reward: shape the reward as the authors' env does
+            (``jaxogn.task.reward.authors_shaping``) instead of the paper's formulas.
+        authors_success: the authors' success test, with the orientation factor
+            ``(1 + cos e) / 2`` instead of ``1 - |e| / pi`` (same threshold).
+        still_consecutive: the no-movement time restarts at every move (the authors'
+            env) instead of accumulating over the episode (the spec).
+        normalise_obs: observations scaled and clipped to [-1, 1] (the paper); off:
+            in physical units (the authors' default, ``jaxogn.task.sensors``).
         flip_limit: |roll| or |pitch| above this ends the episode, rad.
         max_outside_steps, max_risk_steps: consecutive agent steps outside the area /
             inside the risk zone that end the episode.
@@ -91,6 +99,10 @@ class TaskParams:
     episode_time: float = 60.0
     success_threshold: float = 0.95
     success_truncates: bool = False
+    authors_reward: bool = False
+    authors_success: bool = False
+    still_consecutive: bool = False
+    normalise_obs: bool = True
     flip_limit: float = float(np.pi / 2)
     max_outside_steps: int = 2
     max_risk_steps: int = 2

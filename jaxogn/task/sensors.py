@@ -11,6 +11,11 @@ el 0) and front-down (az 0, el -45). Rationale: the max-cosine lobes tell the
 direction of the target (which side, above or below the nose), the closeness keeps
 the bearing readable everywhere in the arena while giving about 0.7 per metre of
 sensitivity near the goal distance, where success needs millimetres.
+
+``TaskParams.normalise_obs`` False (the authors' code's default, ``jaxogn.protocol``)
+gives the same components in physical units instead, unclipped: angles in rad, rates
+in rad/s, positions in m, velocities in m/s, and each sensor's activation ``a_k`` in
+[0, 1].
 """
 
 from __future__ import annotations
@@ -70,16 +75,25 @@ def base_observation(task: TaskParams, body: RigidBody) -> jnp.ndarray:
     )
 
 
+def raw_base_observation(body: RigidBody) -> jnp.ndarray:
+    """O_base (12,) in physical units: attitude rad, body rates rad/s, position m,
+    world velocity m/s."""
+    return jnp.concatenate([jnp.stack(quat_to_euler(body.quat)), body.omega, body.pos, body.vel])
+
+
 def observe(task: TaskParams, body: RigidBody, target, kind: str) -> jnp.ndarray:
-    """The agent's observation of ``kind`` ('base', 'tc' or 'ts'), clipped to [-1, 1]."""
-    base = base_observation(task, body)
-    if kind == "base":
-        out = base
-    elif kind == "tc":
-        delta = target - body.pos
-        eta = jnp.arctan2(delta[1], delta[0])
-        out = jnp.concatenate([base, (eta / jnp.pi)[None], scale_to_area(task, target)])
-    else:
-        yaw = quat_to_euler(body.quat)[2]
-        out = jnp.concatenate([base, 2.0 * sensor_activations(task, body.pos, yaw, target) - 1.0])
-    return jnp.clip(out, -1.0, 1.0)
+    """The agent's observation of ``kind`` ('base', 'tc' or 'ts'): scaled and clipped to
+    [-1, 1], or in physical units where ``task.normalise_obs`` is off (it may be traced:
+    a per-run switch)."""
+    delta = target - body.pos
+    eta = jnp.arctan2(delta[1], delta[0])
+    yaw = quat_to_euler(body.quat)[2]
+    base, raw = base_observation(task, body), raw_base_observation(body)
+    if kind == "tc":
+        base = jnp.concatenate([base, (eta / jnp.pi)[None], scale_to_area(task, target)])
+        raw = jnp.concatenate([raw, eta[None], target])
+    elif kind == "ts":
+        activations = sensor_activations(task, body.pos, yaw, target)
+        base = jnp.concatenate([base, 2.0 * activations - 1.0])
+        raw = jnp.concatenate([raw, activations])
+    return jnp.where(jnp.asarray(task.normalise_obs, bool), jnp.clip(base, -1.0, 1.0), raw)

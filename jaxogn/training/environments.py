@@ -66,7 +66,7 @@ def make_env(config: TrainConfig, custom: tuple[Env, Any] | None = None):
         )
     if family == "ogn":
         params = env_params(config)
-        return OGNEnv.for_params(params), params, NavigationEvaluation()
+        return OGNEnv.for_params(params), params, NavigationEvaluation(config.eval_max_steps)
     env, params = custom if family == "custom" else _make_optional(family, name)
     if env.action.discrete != config.method_id.discrete:
         fits = "dqn" if env.action.discrete else "td3 or sac"

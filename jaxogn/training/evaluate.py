@@ -26,6 +26,7 @@ import numpy as np
 from jaxogn import env
 from jaxogn.env import EnvParams
 from jaxogn.envs.protocol import ActionSpec, Env
+from jaxogn.protocol import AUTHORS_EVAL_STEPS
 from jaxogn.training import metrics
 
 EPISODE_FIELDS = ("return", "length", "success", "final_distance", "path_length", "cause")
@@ -36,20 +37,25 @@ def horizon(params: EnvParams) -> int:
     return math.ceil(params.task.episode_time / (params.k_min * params.control_period) - 1e-6)
 
 
-def run_episodes(params: EnvParams, policy: Callable, key, trials: int) -> dict:
+def run_episodes(
+    params: EnvParams, policy: Callable, key, trials: int, cap: int = AUTHORS_EVAL_STEPS
+) -> dict:
     """Roll out ``policy`` on every target ``trials`` times.
 
     Args:
         params: env params (static config must be concrete).
         policy: ``obs (E, obs_dim) -> actions (E, ...)``, deterministic.
         key: PRNG key for the env (reaction times, variant draws).  trials: episodes
-            per target.
+            per target.  cap: agent steps of the capped view (``cap_return``,
+            ``cap_distance``; see ``capped``).
 
     Returns:
         dict of arrays with leading shape (num_targets, trials): ``return``, ``length``,
-        ``success``, ``final_distance``, ``path_length``, ``cause``; and per step
-        ``positions`` (..., T, 3), ``yaw`` (..., T), ``valid`` (..., T); with obstacles
-        ``obstacles`` (..., count, 3), the episode's cylinders (x, y, radius) m.
+        ``success``, ``final_distance``, ``path_length``, ``cause``, and the return and
+        distance after ``cap`` steps (or at the end, if sooner) ``cap_return``,
+        ``cap_distance``; per step ``positions`` (..., T, 3), ``yaw`` (..., T),
+        ``valid`` (..., T); with obstacles ``obstacles`` (..., count, 3), the
+        episode's cylinders (x, y, radius) m.
     """
     targets = jnp.asarray(params.task.targets)
     n_targets = targets.shape[0]
@@ -60,13 +66,15 @@ def run_episodes(params: EnvParams, policy: Callable, key, trials: int) -> dict:
     start = state.sim.body.pos
     step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
-    def body(carry, key_t):
-        obs, state, done, ret, length, cause, success, dist = carry
+    def body(carry, xs):
+        key_t, t = xs
+        obs, state, done, ret, length, cause, success, dist, cap_ret, cap_dist = carry
         next_obs, next_state, reward, term, trunc, info = step(
             jax.random.split(key_t, n), state, policy(obs), params
         )
         active = ~done
         ended = active & (term | trunc)
+        before_cap = active & (t < cap)
         carry = (
             jnp.where(active[:, None], next_obs, obs),
             jax.tree.map(lambda a, b: jnp.where(_bcast(active, a), a, b), next_state, state),
@@ -76,10 +84,13 @@ def run_episodes(params: EnvParams, policy: Callable, key, trials: int) -> dict:
             jnp.where(ended, info["cause"], cause),
             jnp.where(ended, info["success"], success),
             jnp.where(active, info["distance"], dist),
+            cap_ret + jnp.where(before_cap, reward, 0.0),
+            jnp.where(before_cap, info["distance"], cap_dist),
         )
         return carry, (info["position"], info["yaw"], active)
 
     zeros_f, zeros_i = jnp.zeros(n), jnp.zeros(n, jnp.int32)
+    start_dist = jnp.linalg.norm(targets[index] - start, axis=-1)
     init = (
         obs,
         state,
@@ -88,12 +99,15 @@ def run_episodes(params: EnvParams, policy: Callable, key, trials: int) -> dict:
         zeros_i,
         zeros_i,
         jnp.zeros(n, bool),
-        jnp.linalg.norm(targets[index] - start, axis=-1),
+        start_dist,
+        zeros_f,
+        start_dist,
     )
+    steps = horizon(params)
     carry, (positions, yaw, valid) = jax.lax.scan(
-        body, init, jax.random.split(key, horizon(params))
+        body, init, (jax.random.split(key, steps), jnp.arange(steps))
     )
-    _, _, _, ret, length, cause, success, dist = carry
+    _, _, _, ret, length, cause, success, dist, cap_ret, cap_dist = carry
     positions, yaw, valid = (jnp.moveaxis(x, 0, 1) for x in (positions, yaw, valid))
     out = {
         "return": ret,
@@ -102,6 +116,8 @@ def run_episodes(params: EnvParams, policy: Callable, key, trials: int) -> dict:
         "final_distance": dist,
         "path_length": metrics.path_length(start, positions, valid),
         "cause": cause,
+        "cap_return": cap_ret,
+        "cap_distance": cap_dist,
         "positions": positions,
         "yaw": yaw,
         "valid": valid,
@@ -115,12 +131,29 @@ def _bcast(mask, like):
     return mask.reshape(mask.shape + (1,) * (like.ndim - 1))
 
 
+def capped(result: dict, cap: int) -> dict:
+    """``run_episodes``' result as a rollout of ``cap`` agent steps (the one its
+    ``cap_*`` arrays were recorded for) would score it: an episode longer than ``cap``
+    is not reached (no success, cause 'time_limit', its return and distance after
+    ``cap`` steps); shorter ones are unchanged. Per-step arrays stay whole."""
+    cut = result["length"] > cap
+    return {
+        **result,
+        "length": jnp.minimum(result["length"], cap),
+        "success": result["success"] & ~cut,
+        "cause": jnp.where(cut, env.CAUSE["time_limit"], result["cause"]),
+        "return": result["cap_return"],
+        "final_distance": result["cap_distance"],
+    }
+
+
 def summarise(result: dict, params: EnvParams) -> dict[str, np.ndarray]:
     """SR, SPL, DTS and mean return, overall and per target.
 
     ``result`` arrays have leading shape (..., num_targets, trials) (e.g. a seed
     axis first); returns arrays of shape (...,) for ``sr, spl, dts, return`` and
-    (..., num_targets) for ``*_per_target``.
+    (..., num_targets) for ``*_per_target``. SPL needs the path of successes only, so a
+    ``capped`` result scores it exactly.
     """
     task = params.task
     targets = jnp.asarray(task.targets)
@@ -161,8 +194,17 @@ class Evaluation(Protocol):
 @dataclass(frozen=True)
 class NavigationEvaluation:
     """The paper's protocol on the OGN env: ``run_episodes`` (``episodes`` trials per
-    target), ``summarise`` (SR, SPL, DTS, return), the targets and start in the npz."""
+    target), ``summarise`` (SR, SPL, DTS, return), the targets and start in the npz.
 
+    Attributes:
+        max_steps: the protocol's cap on an episode's agent steps (the authors'
+            ``--eval-steps``; None: the whole episode time). The summary also holds the
+            view at the cap (``max_steps``, else the authors' ``AUTHORS_EVAL_STEPS``) as
+            ``cap_sr``, ``cap_spl``, ``cap_dts``, ``cap_return`` and ``cap_steps``,
+            from the same episodes.
+    """
+
+    max_steps: int | None = None
     headline: ClassVar[tuple[Headline, ...]] = (
         ("sr", "SR", ".2f"),
         ("spl", "SPL", ".2f"),
@@ -170,11 +212,19 @@ class NavigationEvaluation:
         ("return", "return", ".1f"),
     )
 
+    @property
+    def cap(self) -> int:
+        """Agent steps of the capped view."""
+        return AUTHORS_EVAL_STEPS if self.max_steps is None else self.max_steps
+
     def run(self, params: EnvParams, policy: Callable, key, episodes: int) -> dict:
-        return run_episodes(params, policy, key, episodes)
+        return run_episodes(params, policy, key, episodes, self.cap)
 
     def summarise(self, result: dict, params: EnvParams) -> dict[str, np.ndarray]:
-        return summarise(result, params)
+        at_cap = summarise(capped(result, self.cap), params)
+        out = at_cap if self.max_steps is not None else summarise(result, params)
+        views = {f"cap_{k}": at_cap[k] for k in ("sr", "spl", "dts", "return")}
+        return {**out, **views, "cap_steps": np.full_like(at_cap["sr"], self.cap)}
 
     def arrays(self, params: EnvParams) -> dict[str, np.ndarray]:
         task = params.task

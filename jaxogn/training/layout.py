@@ -57,7 +57,7 @@ class RunLayout:
 
     def run_hparams(self) -> dict[str, np.ndarray]:
         """Every run's ``HPARAMS`` (padded_runs,) float32; padding takes point 0's."""
-        values = [hparams_of(c.agent, c.repr) for _, c in self.points]
+        values = [hparams_of(c.agent, c.repr, c.task) for _, c in self.points]
         per_run = [v for v in values for _ in range(self.num_seeds)]
         per_run += [values[0]] * (self.padded_runs - self.num_runs)
         return {n: np.asarray([v[n] for v in per_run], np.float32) for n in HPARAMS}

@@ -53,7 +53,8 @@ from jax.sharding import Mesh
 from jaxogn import replay
 from jaxogn.agents import Agent, AgentState, make_agent
 from jaxogn.agents.base import select
-from jaxogn.config import TrainConfig
+from jaxogn.config import HPARAMS, TrainConfig, hparams_of
+from jaxogn.env import EnvParams
 from jaxogn.envs.protocol import AutoResetState, Env
 from jaxogn.training import distributed
 from jaxogn.training.environments import make_env
@@ -235,7 +236,7 @@ class Trainer:
         k_agent, k_env, k_run = jax.random.split(key, 3)
         agent = self.agent.init(k_agent, hparams)
         obs, env_state = jax.vmap(self.environment.reset, in_axes=(0, None))(
-            jax.random.split(k_env, self.config.num_envs), self.env
+            jax.random.split(k_env, self.config.num_envs), self.run_env(agent.hparams)
         )
         example = self._transition(
             obs[0], self._random_policy(obs, k_run)[0], jnp.zeros(()), obs[0], jnp.zeros((), bool)
@@ -253,6 +254,22 @@ class Trainer:
         uses ``split(key, num_seeds)[i]`` with ``key = PRNGKey(config.seed)`` by default."""
         key = jax.random.PRNGKey(self.config.seed) if key is None else key
         return self._jit_init(key)
+
+    @cached_property
+    def swept_task_switches(self) -> tuple[str, ...]:
+        """The task switches (``HPARAMS`` of section 'task') that differ between the
+        sweep points; the others stay constants of the program, as without a sweep."""
+        values = [hparams_of(c.agent, c.repr, c.task) for _, c in self.points]
+        task = [n for n, (section, _) in HPARAMS.items() if section == "task"]
+        return tuple(n for n in task if len({v[n] for v in values}) > 1)
+
+    def run_env(self, hparams: dict):
+        """The env params of one run: the OGN task with the run's values of the swept
+        task switches (traced) from its ``hparams``; other envs' params as they are."""
+        if not isinstance(self.env, EnvParams) or not self.swept_task_switches:
+            return self.env
+        switches = {HPARAMS[n][1]: hparams[n] for n in self.swept_task_switches}
+        return self.env.replace(task=self.env.task.replace(**switches))
 
     # ---- one env iteration ------------------------------------------------------------
     @staticmethod
@@ -307,7 +324,12 @@ class Trainer:
         )
         obs, env_state, reward, term, trunc, info = jax.vmap(
             self.environment.step, in_axes=(0, 0, 0, None)
-        )(jax.random.split(k_env, cfg.num_envs), seed.env, actions, self.env)
+        )(
+            jax.random.split(k_env, cfg.num_envs),
+            seed.env,
+            actions,
+            self.run_env(seed.agent.hparams),
+        )
         buffer = replay.add(
             seed.buffer,
             self._transition(seed.obs, actions, reward, info["final_observation"], term),
@@ -421,7 +443,8 @@ class Trainer:
                 return self.agent.act(seed.agent, obs, jax.random.PRNGKey(0), 1.0, False)
 
             key = jax.random.fold_in(seed.key, state.iteration)
-            return self.evaluation.run(self.env, policy, key, self.config.eval_trials)
+            params = self.run_env(seed.agent.hparams)
+            return self.evaluation.run(params, policy, key, self.config.eval_trials)
 
         return self.layout.real(jax.vmap(one)(state.seeds))
 
