@@ -15,7 +15,9 @@
 # Steps (STEPS overrides, comma-separated; DEFAULT_STEPS below is what is left): probe
 # (command buffers on/off, the env at 1 env, seeds 5/40/80); a grid configuration by
 # its name (td3, sac, dqn, sac-amelpredsto, ...: its record, SEEDS or GRID_SEEDS seeds);
-# fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
+# arms-sto, arms-td3 (the authors' protocol, one field at a time on the paper's: arms of
+# one compiled sweep each), arms-sto-b128, arms-td3-b128 (batch 128 alone, and the whole
+# authors' protocol); fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
 # repr_coef x repr_target_sample x repr_min_std); ablation-b128 (repr_coef at batch 128);
 # robustness (the fast runs flown under the other presets and at the stress levels);
 # variants (trained on each, then flown); variant-bench (env cost, expert SR per
@@ -88,6 +90,21 @@ pack() { # pack NAME DIR [full]: metrics, config, evaluation records (and eval n
     fi
     mv "$part" "$S/packed/$name.tgz" # whole files only: --ship may copy at any moment
 }
+arms() { # arms NAME ALGO REPR SWEEP [ARGS...]: a sweep of arms at the ablation length
+    local name=$1 algo=$2 repr=$3 sweep=$4
+    shift 4
+    step "$name" $CLI train --algo "$algo" --repr "$repr" --preset "$PRESET" \
+        --seeds "$SEEDS" $RUN $ABLATION_RUN "$@" --out "$S/runs/$name" --no-progress \
+        --sweep "$sweep"
+    pack "$name" "$S/runs/$name"
+}
+# The authors' fields that are per-run switches (jaxogn.protocol), one arm each, and all
+ARMS="base | success_truncates=1 | authors_reward=1 | authors_success=1"
+ARMS+=" | still_consecutive=1 | normalise_obs=0 | authors_init=1"
+STO_ARMS=" | repr_target_delayed=1 | repr_separate_samples=1 | repr_critic_grad=0"
+ALL="success_truncates=1;authors_reward=1;authors_success=1;still_consecutive=1"
+ALL+=";normalise_obs=0;authors_init=1"
+STO_ALL=";repr_target_delayed=1;repr_separate_samples=1"
 profile() { # profile NAME PARTS: TD3-AmelPredSto's fused chunk (and update), 5 seeds
     python -m benchmarks.train_profile --parts "$2" --methods td3:amelpred-sto \
         --chunk-variants fused --iters "$ITERS" --seeds 5 --out "$S/json/$1.json"
@@ -159,6 +176,12 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
     ablation)
         ablate ablation "repr_coef=1,0;repr_target_sample=1,0;repr_min_std=1e-5,0.1"
         ;;
+    arms-sto) arms arms-sto td3 amelpred-sto "$ARMS$STO_ARMS" ;;
+    arms-td3) arms arms-td3 td3 none "$ARMS" ;;
+    arms-sto-b128) # batch 128 is a shape: its own program
+        arms arms-sto-b128 td3 amelpred-sto "base | $ALL$STO_ALL" --protocol authors:batch_size
+        ;;
+    arms-td3-b128) arms arms-td3-b128 td3 none "base | $ALL" --protocol authors:batch_size ;;
     ablation-b128) # the authors' scripts' batch (other shapes: a program of its own)
         ablate ablation-b128 "repr_coef=1,0" --batch-size 128
         ;;
