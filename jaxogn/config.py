@@ -367,6 +367,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         "lr": a.lr,
     }
     _require_positive(positive)
+    counters = {k: v for k, v in positive.items() if isinstance(v, int)}
+    _require_int32({**counters, "seed": cfg.seed, "learning_starts": cfg.learning_starts})
     if not a.hidden or min(a.hidden) <= 0:
         raise ConfigError(f"hidden sizes must be positive, got {a.hidden}")
     for name, value in {"gamma": a.gamma, "tau": a.tau}.items():
@@ -431,6 +433,19 @@ def _require_positive(values: dict) -> None:
     for name, value in values.items():
         if not value > 0:
             raise ConfigError(f"{name} must be > 0, got {value}")
+
+
+#: The largest integer JAX's default int32 counters, indices and keys hold.
+INT32_MAX = 2**31 - 1
+
+
+def _require_int32(values: dict) -> None:
+    """``ConfigError`` naming the first of ``values`` (name -> int) above ``INT32_MAX``."""
+    for name, value in values.items():
+        if value > INT32_MAX:
+            raise ConfigError(
+                f"{name} ({value}) must be at most {INT32_MAX} (JAX counts it in int32)"
+            )
 
 
 def check_repr_config(r: ReprConfig) -> ReprConfig:

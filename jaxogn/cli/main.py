@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, UsageError, RunDirError, FileNotFoundError) as e:
         print(f"jaxogn {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:  # outside the train loop, or a second Ctrl-C
+    except KeyboardInterrupt:  # outside the train loop
         print(f"jaxogn {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 

@@ -1,10 +1,12 @@
 """Ctrl-C for the host loop: a flag set by SIGINT, and waits that notice it.
 
-While a function decorated ``interruptible`` runs, SIGINT only sets a flag (a second
-one raises ``KeyboardInterrupt`` at once). The loop waits for compilation, blocks and
-evaluations with ``wait_for`` / ``wait_ready``, which poll the work and raise
-``Interrupted`` within ``POLL_S`` of the signal; host work between the waits (metrics
-lines, evaluation files, checkpoint saves) is never cut in half.
+While a function decorated ``interruptible`` runs, SIGINT only sets a flag, and so
+does a second one (``timeout -s INT`` and impatient hands send several): the answer,
+one line with the resume command, comes from the first wait that notices it. The
+loop waits for compilation, blocks and evaluations with ``wait_for`` and
+``wait_ready``, which poll the work and raise ``Interrupted`` within ``POLL_S`` of the
+signal; host work between the waits (metrics lines, evaluation files, checkpoint
+saves) is never cut in half.
 """
 
 from __future__ import annotations
@@ -63,7 +65,6 @@ def interruptible(fn: Callable) -> Callable:
 
 def _handler(signum, frame):
     _FLAG.set = True
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # a second one: at once
 
 
 def check() -> None:

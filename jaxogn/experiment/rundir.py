@@ -63,10 +63,23 @@ def read_config(path: Path) -> TrainConfig:
         ) from None
 
 
+@contextlib.contextmanager
+def writing(path: Path):
+    """An ``OSError`` while creating ``path`` (read-only folder, full disk) as a
+    ``RunDirError`` with a one-line reason."""
+    try:
+        yield
+    except OSError as e:
+        reason = e.strerror or type(e).__name__
+        raise RunDirError(f"cannot write {path} ({reason}); choose another --out") from None
+
+
 def _claim(path: Path, resume: bool, force: bool, writer: bool, mismatch: Callable) -> bool:
     """Check (every process) and clear (the writer, on ``force``) a directory about to
     hold a run or sweep; ``mismatch()`` -> reason why a resume does not fit, or None.
     Returns whether an existing directory is resumed."""
+    if resume and force:
+        raise RunDirError("--resume continues a run and --force deletes it first: pass one of them")
     if path.exists() and not path.is_dir():
         raise RunDirError(f"{path} is a file, not a run directory; choose another --out")
     exists = any((path / f).exists() for f in ("config.json", "metrics.jsonl", SWEEP_FILE))
@@ -82,7 +95,8 @@ def _claim(path: Path, resume: bool, force: bool, writer: bool, mismatch: Callab
         raise RunDirError(f"{path}: nothing to resume (no config.json)")
     distributed.barrier("jaxogn-rundir-checked")
     if exists and force and not resume and writer:
-        shutil.rmtree(path)
+        with writing(path):
+            shutil.rmtree(path)
     return exists and resume
 
 
@@ -108,9 +122,10 @@ class RunDir:
         self.label = label
         resumed = _claim(self.path, resume, force, writer, self._mismatch)
         if writer:
-            (self.path / "eval").mkdir(parents=True, exist_ok=True)
-            if not resumed:
-                self._write_config()
+            with writing(self.path):
+                (self.path / "eval").mkdir(parents=True, exist_ok=True)
+                if not resumed:
+                    self._write_config()
         distributed.barrier("jaxogn-rundir-ready")
         self._checkpoints = None
 
@@ -141,10 +156,30 @@ class RunDir:
                 f.write(json.dumps(record) + "\n")
 
     def records(self) -> list[dict]:
+        """The lines of metrics.jsonl (none if it is missing); ``RunDirError`` naming
+        the first line that is not a JSON record (a truncated or edited file)."""
         path = self.path / "metrics.jsonl"
         if not path.exists():
             return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        out = []
+        for number, line in enumerate(path.read_text().splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+            except ValueError:
+                record = None
+            if not isinstance(record, dict) or "chunk" not in record:
+                raise RunDirError(
+                    f"{path}:{number} is not a metrics record (truncated or edited?); "
+                    "repair or delete that line, or start the run again with --force"
+                )
+            out.append(record)
+        return out
+
+    def trained_chunks(self) -> list[int]:
+        """The chunks metrics.jsonl records as trained (its 'chunk' lines)."""
+        return [r["chunk"] for r in self.records() if r.get("kind") == "chunk"]
 
     def truncate_after(self, chunk: int) -> None:
         """Drop metrics lines and evaluation files written after ``chunk`` (on resume)."""
@@ -200,7 +235,8 @@ class SweepDir:
         self._spec = json.loads(json.dumps(spec))  # as read back (tuples become lists)
         resumed = _claim(self.path, resume, force, writer, self._mismatch)
         if writer:
-            self.path.mkdir(parents=True, exist_ok=True)
+            with writing(self.path):
+                self.path.mkdir(parents=True, exist_ok=True)
             if not resumed:
                 (self.path / SWEEP_FILE).write_text(json.dumps(self._spec, indent=2) + "\n")
         distributed.barrier("jaxogn-sweepdir-ready")
@@ -297,8 +333,15 @@ class Checkpoints:
             reason = " ".join(str(e).split())[:160] or type(e).__name__
             raise RunDirError(
                 f"{self.path / str(chunk)}: checkpoint unreadable, truncated or incomplete "
-                f"({type(e).__name__}: {reason}); use another ({self._saved()}) or retrain"
+                f"({type(e).__name__}: {reason}); {self._others(chunk)}"
             ) from None
+
+    def _others(self, chunk: int) -> str:
+        """The fix for an unreadable checkpoint ``chunk``: the others, or retraining."""
+        others = [s for s in sorted(self.manager.all_steps()) if s != chunk]
+        if not others:
+            return "no other checkpoint is saved: retrain with --force"
+        return "use " + " or ".join(f"{self.path / str(s)}" for s in others) + ", or retrain"
 
     def _saved(self) -> str:
         steps = sorted(self.manager.all_steps())

@@ -22,13 +22,14 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxogn.config import ConfigError, TrainConfig, validate, with_variants
-from jaxogn.experiment import interrupt, sweep_summary
+from jaxogn.experiment import interrupt, memory, sweep_summary
 from jaxogn.experiment.interrupt import Interrupted
 from jaxogn.experiment.progress import CpuEstimate
 from jaxogn.experiment.rundir import (
     SWEEP_FILE,
     Checkpoints,
     RunDir,
+    RunDirError,
     SweepDir,
     read_config,
     read_sweep,
@@ -140,6 +141,7 @@ def run(
     """
     distributed.initialize_distributed()
     trainer = make_train(config, sweep=sweep, mesh=distributed.make_mesh(devices), env=env)
+    memory.check_fits(trainer)
     writer = distributed.is_writer()
     if sweep is None:
         outputs = [RunDir(out_dir, config, resume=resume, force=force, writer=writer)]
@@ -147,6 +149,7 @@ def run(
     else:
         root = SweepDir(out_dir, config, sweep, trainer.points, resume, force, writer)
         outputs, checkpoints = root.runs, root.checkpoints
+    start = resume_point(outputs, checkpoints) if resume else 0
     say = tqdm.write if writer else lambda line: None
     say(f"run directory: {out_dir}")
     records = []
@@ -160,17 +163,21 @@ def run(
             on_record(record)
 
     bar, saved, chunk = None, None, 0  # saved: the last chunk with a checkpoint
+    end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
     try:
-        state = interrupt.wait_for(trainer.init)
-        start = 0
-        if resume:
-            latest = checkpoints.latest()
-            if latest is not None:
-                state = restore_state(trainer, checkpoints, latest)
-                saved = start = latest
-            for out in outputs:
-                out.truncate_after(start)
-        end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
+        if start:
+            state = restore_state(trainer, checkpoints, start)
+            saved = start
+        if start >= end:
+            say(
+                f"[{config.method}] already complete: chunk {start} of {config.num_chunks} "
+                "is checkpointed, nothing to train"
+            )
+            return state, records
+        if not start:
+            state = interrupt.wait_for(trainer.init)
+        for out in outputs:
+            out.truncate_after(start)
         layout = distributed.describe(trainer.mesh, trainer.num_runs, trainer.padded_runs)
         say(f"[{config.method}] {layout}")
         chunk = start + 1
@@ -255,6 +262,22 @@ def run(
             out.close()
         checkpoints.close()
     return state, records
+
+
+def resume_point(outputs: list[RunDir], checkpoints: Checkpoints) -> int:
+    """The chunk a resume starts after: the last checkpoint, or 0 for a run that has
+    trained nothing yet. ``RunDirError`` (nothing changed) for metrics of trained
+    chunks without any checkpoint: retraining would replace them."""
+    trained = [c for out in outputs for c in out.trained_chunks()]  # reads every line
+    latest = checkpoints.latest()
+    if latest is not None:
+        return latest
+    if trained:
+        raise RunDirError(
+            f"{checkpoints.path} holds no checkpoint but metrics.jsonl records chunks up "
+            f"to {max(trained)}: restore the checkpoints, or retrain with --force"
+        )
+    return 0
 
 
 def _run_chunk(trainer: Trainer, run_block, state: TrainState, on_block: Callable[[int], None]):
