@@ -22,7 +22,9 @@ checkpoints with orbax 0.12).
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -372,6 +374,15 @@ def locate(run_dir_or_checkpoint) -> tuple[Path, int | None]:
     return path, chunk
 
 
+def check_writable(out: Path) -> None:
+    """``ExportError`` unless ``out``'s folder exists and this user may write in it."""
+    folder = out.parent
+    if not folder.is_dir():
+        raise ExportError(f"cannot write {out}: {folder} is not a folder")
+    if not os.access(folder, os.W_OK):
+        raise ExportError(f"cannot write {out}: {folder} is read-only; choose another --out")
+
+
 def export_policy(
     run_dir_or_checkpoint, fmt: str, out, seed: int = 0, *, force: bool = False
 ) -> Path:
@@ -389,6 +400,12 @@ def export_policy(
     out = Path(out)
     if out.exists() and not force:
         raise ExportError(f"{out} exists; pass --force to overwrite it")
+    check_writable(out)
+    if fmt == "onnx" and importlib.util.find_spec("onnx") is None:
+        raise ExportError(
+            "--format onnx needs the onnx package: pip install 'jaxogn[export]' "
+            "(or use --format npz, which needs NumPy only)"
+        )
     run_dir, chunk = locate(run_dir_or_checkpoint)
     config = read_config(run_dir / "config.json")
     if config.env != "ogn":
@@ -401,4 +418,9 @@ def export_policy(
         raise ExportError(f"seed {seed} is out of range: the run has seeds 0..{seeds - 1}")
     trainer, state, _ = runner.restore(run_dir, chunk, devices=1)
     agent_state = jax.tree.map(lambda x: np.asarray(x[seed]), state.seeds.agent)
-    return export_agent(trainer.agent, agent_state, trainer.env, fmt, out, trainer.config.method)
+    try:
+        return export_agent(
+            trainer.agent, agent_state, trainer.env, fmt, out, trainer.config.method
+        )
+    except OSError as e:
+        raise ExportError(f"cannot write {out} ({e.strerror or type(e).__name__})") from None

@@ -12,7 +12,8 @@ Rendering is offscreen on the CPU ``mujoco`` renderer. ``MUJOCO_GL`` picks the G
 backend (``egl``, ``osmesa``, or ``glfw`` with a display); unset, EGL is tried, then
 OSMesa. Where none works, ``GLUnavailableError`` says what to install and which
 variable to set. Headless Debian/Ubuntu needs ``libegl1 libgl1-mesa-dri`` (EGL on
-Mesa's software rasteriser) or ``libosmesa6``; MP4 output needs ``ffmpeg`` on PATH.
+Mesa's software rasteriser) or ``libosmesa6``; MP4 output needs an ``ffmpeg``: the
+one ``pip install 'jaxogn[render]'`` brings (``imageio-ffmpeg``), or one on PATH.
 
 The command line (``jaxogn render``, ``main``) replays one episode of an evaluation
 file (see ``main``).
@@ -24,6 +25,7 @@ import importlib
 import os
 import shutil
 import subprocess
+import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -238,6 +240,18 @@ def scene_model(
 # ---------------------------------------------------------------- GL and frames
 
 
+def _without_context_teardown(hook):
+    """``hook`` (a ``sys.unraisablehook``) that drops the error of a half-built mujoco
+    ``GLContext.__del__`` (it frees a context that was never created), so a missing GL
+    library reads as the one-line hint alone."""
+
+    def quiet(unraisable):
+        if not getattr(unraisable.object, "__qualname__", "").endswith("GLContext.__del__"):
+            hook(unraisable)
+
+    return quiet
+
+
 def gl_context(width: int, height: int):
     """A current offscreen GL context of the backend ``MUJOCO_GL`` names (unset: EGL,
     then OSMesa). Raises ``GLUnavailableError`` naming the variable to set."""
@@ -248,13 +262,18 @@ def gl_context(width: int, height: int):
             f"{', '.join(GL_BACKENDS)}"
         )
     errors = []
-    for backend in (chosen,) if chosen else GL_BACKENDS[:2]:
-        try:
-            context = importlib.import_module(f"mujoco.{backend}").GLContext(width, height)
-            context.make_current()
-            return context
-        except Exception as err:  # noqa: BLE001 - each backend fails in its own way
-            errors.append(f"{backend}: {type(err).__name__}: {err}")
+    previous = sys.unraisablehook
+    sys.unraisablehook = _without_context_teardown(previous)
+    try:
+        for backend in (chosen,) if chosen else GL_BACKENDS[:2]:
+            try:
+                context = importlib.import_module(f"mujoco.{backend}").GLContext(width, height)
+                context.make_current()
+                return context
+            except Exception as err:  # noqa: BLE001 - each backend fails in its own way
+                errors.append(f"{backend}: {type(err).__name__}: {err}")
+    finally:
+        sys.unraisablehook = previous
     raise GLUnavailableError(
         "no OpenGL backend for offscreen rendering (" + "; ".join(errors) + "). Install EGL "
         "(apt: libegl1 libgl1-mesa-dri) and set MUJOCO_GL=egl, or OSMesa (apt: libosmesa6) "
@@ -333,15 +352,33 @@ def render_frames(
         render_context.free()
 
 
+def ffmpeg() -> str | None:
+    """The ffmpeg executable: imageio-ffmpeg's (the ``render`` extra), else one on
+    PATH, else None."""
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return shutil.which("ffmpeg")
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
 def output_kind(out_path) -> str:
     """'png' (a directory, no suffix), 'gif' or 'mp4'; ValueError otherwise or when
-    MP4 is asked for without ffmpeg on PATH."""
+    MP4 is asked for without an ffmpeg."""
     suffix = Path(out_path).suffix.lower()
+    if suffix == ".png":
+        raise ValueError(
+            f"{out_path}: PNG frames go into a directory, one file per frame; give --out "
+            f"{Path(out_path).with_suffix('')} (no suffix)"
+        )
     kind = {"": "png", ".gif": "gif", ".mp4": "mp4"}.get(suffix)
     if kind is None:
         raise ValueError(f"unknown output {str(out_path)!r}; use one of {', '.join(FORMATS)}")
-    if kind == "mp4" and shutil.which("ffmpeg") is None:
-        raise ValueError("MP4 output needs ffmpeg on PATH; write a .gif or a PNG directory")
+    if kind == "mp4" and ffmpeg() is None:
+        raise ValueError(
+            "MP4 output needs ffmpeg: pip install 'jaxogn[render]' (or put one on PATH); "
+            "or write a .gif or a PNG directory"
+        )
     return kind
 
 
@@ -371,7 +408,7 @@ def _write_mp4(frames: Iterable[np.ndarray], out_path: Path, fps: float) -> Path
     for frame in frames:
         if process is None:
             h, w = frame.shape[:2]
-            cmd = ["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"]
+            cmd = [ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"]
             cmd += ["-s", f"{w}x{h}", "-r", f"{fps}", "-i", "-", "-pix_fmt", "yuv420p"]
             cmd += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", str(out_path)]
             process = subprocess.Popen(cmd, stdin=subprocess.PIPE)

@@ -62,8 +62,13 @@ def build_report(
     pairs = default_pairs(list(runs)) if pairs is None else [tuple(p) for p in pairs]
     sections.check_choices(runs, pairs, reps, trajectory_method, trajectory_seed)
     out_dir = Path(out_dir)
-    for sub in ("figures", "tables"):
-        (out_dir / sub).mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ReportError(f"--out {out_dir} is a file; the report needs a directory")
+    try:
+        for sub in ("figures", "tables"):
+            (out_dir / sub).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ReportError(f"cannot write --out {out_dir} ({e.strerror}); choose another") from None
     ctx = sections.Context(
         runs, method_styles(list(runs)), families(list(runs)), out_dir, Markdown(out_dir)
     )

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from jaxogn.cli.flags import UsageError, nonneg_int
+from jaxogn.cli.flags import UsageError, add_cache_flag, nonneg_int
 
 
 def add_export_parser(subparsers) -> None:
@@ -21,6 +21,7 @@ def add_export_parser(subparsers) -> None:
         "--seed", type=nonneg_int, default=0, help="which seed of the run, 0-based (default 0)"
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    add_cache_flag(p)
     p.set_defaults(func=cmd_export)
 
 

@@ -181,6 +181,7 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
         "in progress; the last chunk always saves)",
     )
     add_devices_flag(p)
+    add_cache_flag(p)
     p.add_argument(
         "--resume", action="store_true", help="continue an existing run from its last checkpoint"
     )
@@ -242,6 +243,16 @@ def config_from_args(args, algo: str, repr_kind: str, observation: str | None):
         observation=observation or "ts",
         backend=args.backend or "analytic",
         **run,
+    )
+
+
+def add_cache_flag(p: argparse.ArgumentParser) -> None:
+    """``--no-compile-cache`` (read by ``jaxogn.cli.compile_cache`` before parsing)."""
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="compile afresh and keep nothing (default: compiled programs are cached in "
+        "~/.cache/jaxogn/jax, or JAXOGN_CACHE_DIR; JAXOGN_CACHE_DIR=off turns it off)",
     )
 
 

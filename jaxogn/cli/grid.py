@@ -9,6 +9,7 @@ from pathlib import Path
 from jaxogn.analysis.runs import ReportError  # not .report: training needs no rliable
 from jaxogn.cli.flags import (
     EXIT_USAGE,
+    add_cache_flag,
     add_devices_flag,
     add_run_flags,
     add_task_flag,
@@ -45,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--reps", type=int, default=2000, help="bootstrap replications (default %(default)s)"
     )
     add_devices_flag(p)
+    add_cache_flag(p)
     p.add_argument("--no-report", action="store_true", help="train and evaluate only")
     p.add_argument("--resume", action="store_true", help="continue an existing grid")
     p.add_argument("--force", action="store_true", help="overwrite an existing grid")

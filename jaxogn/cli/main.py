@@ -24,11 +24,13 @@ import shlex
 import sys
 from pathlib import Path
 
+from jaxogn.cli import compile_cache
 from jaxogn.cli.export import add_export_parser
 from jaxogn.cli.flags import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
     UsageError,
+    add_cache_flag,
     add_config_flags,
     add_devices_flag,
     add_task_flag,
@@ -199,6 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_task_flag(p, default=None)
     add_devices_flag(p)
+    add_cache_flag(p)
     p.add_argument(
         "--out", default=None, help="write the per-episode arrays to this .npz (default: none)"
     )
@@ -257,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
 
     initialize_distributed()  # multi-host when the standard variables are set
     argv = sys.argv[1:] if argv is None else list(argv)
+    compile_cache.configure(argv)
     if argv and argv[0] in DELEGATED:
         try:
             return _delegated_main(argv[0])(argv[1:])

@@ -182,7 +182,7 @@ def run(
         say(f"[{config.method}] {layout}")
         chunk = start + 1
         t0 = time.perf_counter()
-        say(f"[{config.method}] compiling...")
+        say(f"[{config.method}] {compiling_line(trainer)}")
         run_block, evaluate = interrupt.wait_for(
             lambda: (trainer.block.lower(state).compile(), trainer.evaluate.lower(state).compile())
         )
@@ -262,6 +262,17 @@ def run(
             out.close()
         checkpoints.close()
     return state, records
+
+
+def compiling_line(trainer: Trainer) -> str:
+    """What is compiling, and whether a rerun of this shape will load it from JAX's
+    persistent compilation cache."""
+    cache = jax.config.jax_compilation_cache_dir
+    where = f"cached in {cache}" if cache else "compile cache off"
+    return (
+        f"compiling the training block ({trainer.block_iterations} iterations of "
+        f"{trainer.padded_runs} runs) and the evaluation ({where})..."
+    )
 
 
 def resume_point(outputs: list[RunDir], checkpoints: Checkpoints) -> int:
