@@ -15,6 +15,9 @@ from dataclasses import dataclass, field
 from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, OBSERVATIONS, REPRS, Method
 
 PRESETS = ("paper", "fast", "smoke")
+#: Minutes of training after which the host loop saves a checkpoint, inside a chunk
+#: too (``jaxogn train --checkpoint-minutes``, ``jaxogn.experiment.midchunk``).
+CHECKPOINT_MINUTES = 10.0
 #: Physics backends of the env (``jaxogn.env`` validates ``EnvParams.backend`` with it).
 BACKENDS = ("analytic", "mjx")
 #: Env families of ``TrainConfig.env``: the OGN task ('ogn'), 'gymnax:<id>' and

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from jaxogn.config import BACKENDS, PRESET_HELP, PRESETS, TASK_HELP, TASK_PRESETS, ConfigError
+from jaxogn.config import (
+    BACKENDS,
+    CHECKPOINT_MINUTES,
+    PRESET_HELP,
+    PRESETS,
+    TASK_HELP,
+    TASK_PRESETS,
+    ConfigError,
+)
 from jaxogn.methods import ALGOS, OBSERVATIONS, REPRS
 
 EXIT_USAGE = 2
@@ -179,6 +187,13 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
         default=1,
         help="chunks between checkpoints (default 1: Ctrl-C loses at most the chunk "
         "in progress; the last chunk always saves)",
+    )
+    p.add_argument(
+        "--checkpoint-minutes",
+        type=positive_float,
+        default=CHECKPOINT_MINUTES,
+        help="minutes of training after which a checkpoint is due as well, inside a "
+        "chunk too (default %(default)g: Ctrl-C loses at most that much work)",
     )
     add_devices_flag(p)
     add_cache_flag(p)

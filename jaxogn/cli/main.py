@@ -65,6 +65,7 @@ def cmd_train(args) -> int:
             resume=args.resume,
             force=args.force,
             checkpoint_every=args.checkpoint_every,
+            checkpoint_minutes=args.checkpoint_minutes,
             progress=not args.no_progress,
             devices=args.devices,
             sweep=sweep,
@@ -96,18 +97,26 @@ def resume_command(argv: list[str], out: Path) -> str:
 
 def interrupted_line(e, out: Path, chunk_steps: int, argv: list[str]) -> str:
     """The one line printed on Ctrl-C: what is kept, what is lost, how to resume.
-    ``e``: the runner's ``Interrupted`` (last checkpointed chunk, chunk running)."""
-    saved = e.saved or 0
-    if saved:
-        kept = f"kept chunks 1-{saved} of {e.chunks} (step {saved * chunk_steps}) in {out}"
+    ``e``: the runner's ``Interrupted`` (last checkpointed chunk, steps of the next in a
+    partial checkpoint, chunk running)."""
+    saved, partial = e.saved or 0, e.partial
+    step = saved * chunk_steps + partial
+    part = f"{partial} steps of chunk {saved + 1}"
+    if saved and partial:
+        kept = f"kept chunks 1-{saved} and {part} of {e.chunks} (step {step}) in {out}"
+    elif saved:
+        kept = f"kept chunks 1-{saved} of {e.chunks} (step {step}) in {out}"
+    elif partial:
+        kept = f"kept {part} of {e.chunks} (step {step}) in {out}"
     else:
         kept = f"no checkpoint yet in {out}"
+    rest = "the rest of " if partial else ""
     if e.chunk <= saved:
         lost = "nothing lost"
     elif e.chunk == saved + 1:
-        lost = f"lost the unfinished chunk {e.chunk}"
+        lost = f"lost {rest}the unfinished chunk {e.chunk}"
     else:
-        lost = f"lost chunks {saved + 1}-{e.chunk} (the last unfinished)"
+        lost = f"lost {rest}chunks {saved + 1}-{e.chunk} (the last unfinished)"
     return f"jaxogn train: interrupted: {kept}, {lost}; resume with: {resume_command(argv, out)}"
 
 

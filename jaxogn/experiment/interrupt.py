@@ -24,11 +24,12 @@ POLL_S = 0.05
 
 class Interrupted(Exception):
     """SIGINT arrived. ``saved``: the last chunk with a checkpoint (None: none);
-    ``chunk``: the chunk that was running; ``chunks``: the run's total."""
+    ``chunk``: the chunk that was running; ``chunks``: the run's total; ``partial``:
+    env steps per seed of chunk ``saved + 1`` kept in a partial checkpoint."""
 
-    def __init__(self, saved: int | None = None, chunk: int = 0, chunks: int = 0):
+    def __init__(self, saved: int | None = None, chunk: int = 0, chunks: int = 0, partial: int = 0):
         super().__init__("interrupted")
-        self.saved, self.chunk, self.chunks = saved, chunk, chunks
+        self.saved, self.chunk, self.chunks, self.partial = saved, chunk, chunks, partial
 
 
 class _Flag:

@@ -31,6 +31,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
@@ -279,19 +280,41 @@ def read_sweep(path: Path) -> dict:
     return {**spec, "config": TrainConfig.from_dict(spec["config"])}
 
 
-class Checkpoints:
-    """Orbax checkpoints of a ``TrainState`` (raw PRNG key data) by chunk, keeping the
-    last two. Saving is collective: every process of a multi-host job calls ``save``
-    and writes its own shards; orbax's primary host (process 0) writes the metadata."""
+def without_empty(tree):
+    """``tree`` with its zero-size arrays as None: orbax cannot save them (an env state
+    may hold some, e.g. Brax's)."""
+    return jax.tree.map(lambda x: None if x.size == 0 else x, tree)
 
-    def __init__(self, path):
+
+def with_empty(abstract, restored):
+    """``restored`` (a ``without_empty`` tree) with the zero-size arrays of
+    ``abstract`` (``jax.ShapeDtypeStruct`` or NumPy leaves) made again."""
+
+    def fill(want, got):
+        if want.size:
+            return got
+        if isinstance(want, jax.ShapeDtypeStruct):
+            return jnp.zeros(want.shape, want.dtype, device=want.sharding)
+        return np.zeros(want.shape, want.dtype)
+
+    return jax.tree.map(fill, abstract, restored)
+
+
+class Checkpoints:
+    """Orbax checkpoints of a ``TrainState`` (raw PRNG key data), or of any pytree, by
+    step (chunk), keeping the last ``keep``. Saving is collective: every process of a
+    multi-host job calls ``save`` and writes its own shards; orbax's primary host
+    (process 0) writes the metadata."""
+
+    def __init__(self, path, keep: int = 2):
         self.path = Path(path)
+        self.keep = keep
         self._manager = None
 
     @property
     def manager(self) -> ocp.CheckpointManager:
         if self._manager is None:
-            options = ocp.CheckpointManagerOptions(max_to_keep=2, create=True)
+            options = ocp.CheckpointManagerOptions(max_to_keep=self.keep, create=True)
             self._manager = ocp.CheckpointManager(
                 self.path.absolute(),
                 options=options,
@@ -301,7 +324,7 @@ class Checkpoints:
 
     def save(self, chunk: int, state) -> None:
         """Save the whole train state after ``chunk`` chunks (asynchronously)."""
-        self.manager.save(chunk, args=ocp.args.StandardSave(state))
+        self.manager.save(chunk, args=ocp.args.StandardSave(without_empty(state)))
 
     def latest(self) -> int | None:
         if not self.path.exists():
@@ -318,7 +341,8 @@ class Checkpoints:
         """The state saved at ``chunk`` with the shapes, dtypes and shardings of
         ``abstract`` (a pytree of ``jax.ShapeDtypeStruct``)."""
         with self._readable(chunk):
-            return self.manager.restore(chunk, args=ocp.args.StandardRestore(abstract))
+            args = ocp.args.StandardRestore(without_empty(abstract))
+            return with_empty(abstract, self.manager.restore(chunk, args=args))
 
     @contextlib.contextmanager
     def _readable(self, chunk: int):

@@ -15,14 +15,15 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxogn.config import ConfigError, TrainConfig, validate, with_variants
-from jaxogn.experiment import interrupt, memory, sweep_summary
+from jaxogn.config import CHECKPOINT_MINUTES, ConfigError, TrainConfig, validate, with_variants
+from jaxogn.experiment import interrupt, memory, midchunk, sweep_summary
 from jaxogn.experiment.interrupt import Interrupted
 from jaxogn.experiment.progress import CpuEstimate
 from jaxogn.experiment.rundir import (
@@ -108,6 +109,7 @@ def run(
     resume: bool = False,
     force: bool = False,
     checkpoint_every: int = 1,
+    checkpoint_minutes: float = CHECKPOINT_MINUTES,
     progress: bool = True,
     on_record: Callable[[dict], None] | None = None,
     stop_after: int | None = None,
@@ -118,9 +120,12 @@ def run(
     """Train ``config`` into ``out_dir`` (see ``jaxogn.experiment.rundir`` for the layout).
 
     Args:
-        resume: continue from the last checkpoint of ``out_dir``.
+        resume: continue from the last checkpoint of ``out_dir`` (a chunk's, or a
+            later partial one, see ``jaxogn.experiment.midchunk``).
         force: delete an existing run in ``out_dir`` first.
         checkpoint_every: chunks between checkpoints (the last chunk always saves).
+        checkpoint_minutes: wall minutes of training after which a checkpoint is due
+            as well: at the chunk's end, or after the block running (a partial one).
         progress: show a progress bar (steps/s, ETA from the rate after compilation).
         on_record: called with every metrics record as it is written.
         stop_after: stop after this many chunks in total (tests of ``--resume``).
@@ -137,7 +142,8 @@ def run(
     Raises:
         Interrupted: on SIGINT (in the main thread), within about a block of work:
             the files and checkpoints written so far are kept (``saved``: the last
-            checkpointed chunk, which ``resume=True`` continues from).
+            checkpointed chunk, ``partial``: steps of the next one in a partial
+            checkpoint; ``resume=True`` continues from there).
     """
     distributed.initialize_distributed()
     trainer = make_train(config, sweep=sweep, mesh=distributed.make_mesh(devices), env=env)
@@ -149,7 +155,10 @@ def run(
     else:
         root = SweepDir(out_dir, config, sweep, trainer.points, resume, force, writer)
         outputs, checkpoints = root.runs, root.checkpoints
-    start = resume_point(outputs, checkpoints) if resume else 0
+    partials = midchunk.PartialCheckpoints(checkpoints)
+    start, partial_step = (
+        resume_point(trainer, outputs, checkpoints, partials) if resume else (0, None)
+    )
     say = tqdm.write if writer else lambda line: None
     say(f"run directory: {out_dir}")
     records = []
@@ -162,19 +171,27 @@ def run(
         if on_record is not None:
             on_record(record)
 
-    bar, saved, chunk = None, None, 0  # saved: the last chunk with a checkpoint
     end = config.num_chunks if stop_after is None else min(stop_after, config.num_chunks)
+    timer = midchunk.Timer(checkpoint_minutes)
+    kept = Kept(saved=start or None)
+    bar, chunk, resumed = None, 0, None
     try:
-        if start:
+        if partial_step is not None:
+            resumed = partials.restore(trainer, partial_step)
+            state, kept.partial_blocks = resumed.state, resumed.blocks
+            say(
+                f"[{config.method}] resuming inside chunk {resumed.chunk} after block "
+                f"{resumed.blocks} of {trainer.blocks_per_chunk} (a partial checkpoint)"
+            )
+        elif start:
             state = restore_state(trainer, checkpoints, start)
-            saved = start
         if start >= end:
             say(
                 f"[{config.method}] already complete: chunk {start} of {config.num_chunks} "
                 "is checkpointed, nothing to train"
             )
             return state, records
-        if not start:
+        if not start and resumed is None:
             state = interrupt.wait_for(trainer.init)
         for out in outputs:
             out.truncate_after(start)
@@ -187,18 +204,19 @@ def run(
             lambda: (trainer.block.lower(state).compile(), trainer.evaluate.lower(state).compile())
         )
         say(f"[{config.method}] compiled in {time.perf_counter() - t0:.1f} s")
+        iteration = start * config.iterations_per_chunk
+        if resumed is not None:
+            iteration += resumed.blocks * trainer.block_iterations
         bar = tqdm(
             total=config.total_steps,
-            initial=start * config.chunk_steps,
+            initial=iteration * config.num_envs,
             unit="step",
             disable=not (progress and writer),
             dynamic_ncols=True,
             desc=config.method,
         )
         platform = trainer.mesh.devices.flat[0].platform
-        estimate = CpuEstimate(
-            config, platform, trainer.block_iterations, start * config.iterations_per_chunk
-        )
+        estimate = CpuEstimate(config, platform, trainer.block_iterations, iteration)
 
         def on_block(steps: int) -> None:
             bar.update(steps)
@@ -222,9 +240,11 @@ def run(
             t0 = time.perf_counter()
             estimate.chunk_started()
             first_iteration = (chunk - 1) * config.iterations_per_chunk
-            state, logs = _run_chunk(trainer, run_block, state, on_block)
+            mid = MidChunk(partials, timer, kept, chunk, t0, resumed)
+            resumed = None
+            state, logs = _run_chunk(trainer, run_block, state, on_block, mid)
             logs["updates"] = trainer.chunk_updates(first_iteration)
-            seconds = time.perf_counter() - t0
+            seconds = mid.seconds()
             for p in range(len(outputs)):
                 emit(p, chunk_record(trainer, _point(logs, trainer.point_runs(p)), chunk, seconds))
             bar.set_postfix(
@@ -247,20 +267,23 @@ def run(
                             for key, label, fmt in trainer.evaluation.headline
                         )
                         bar.write(f"[{out.method}] step {step}: {means}")
-            if chunk % checkpoint_every == 0 or chunk == end:
+            if chunk % checkpoint_every == 0 or chunk == end or timer.due():
                 checkpoints.save(chunk, state)
-                saved = chunk
+                kept.saved, kept.partial_blocks = chunk, 0
+                timer.reset()
             interrupt.check()
         if root is not None:
             _write_summary(root, writer)
     except Interrupted:
-        raise Interrupted(saved, chunk, config.num_chunks) from None
+        partial = kept.partial_blocks * trainer.block_iterations * config.num_envs
+        raise Interrupted(kept.saved, chunk, config.num_chunks, partial) from None
     finally:
         if bar is not None:
             bar.close()
         for out in outputs:
             out.close()
         checkpoints.close()
+        partials.close()
     return state, records
 
 
@@ -275,39 +298,89 @@ def compiling_line(trainer: Trainer) -> str:
     )
 
 
-def resume_point(outputs: list[RunDir], checkpoints: Checkpoints) -> int:
-    """The chunk a resume starts after: the last checkpoint, or 0 for a run that has
-    trained nothing yet. ``RunDirError`` (nothing changed) for metrics of trained
-    chunks without any checkpoint: retraining would replace them."""
+def resume_point(
+    trainer: Trainer,
+    outputs: list[RunDir],
+    checkpoints: Checkpoints,
+    partials: midchunk.PartialCheckpoints,
+) -> tuple[int, int | None]:
+    """Where a resume starts: (chunks done, the iteration of a usable partial checkpoint
+    inside the next chunk or None). ``RunDirError`` (nothing changed) for metrics of
+    trained chunks without any checkpoint: retraining would replace them."""
     trained = [c for out in outputs for c in out.trained_chunks()]  # reads every line
-    latest = checkpoints.latest()
-    if latest is not None:
-        return latest
-    if trained:
+    latest = checkpoints.latest() or 0
+    partial = partials.usable(trainer, latest)
+    if partial is not None:
+        return partial // trainer.config.iterations_per_chunk, partial
+    if trained and not latest:
         raise RunDirError(
             f"{checkpoints.path} holds no checkpoint but metrics.jsonl records chunks up "
             f"to {max(trained)}: restore the checkpoints, or retrain with --force"
         )
-    return 0
+    return latest, None
 
 
-def _run_chunk(trainer: Trainer, run_block, state: TrainState, on_block: Callable[[int], None]):
-    """One chunk as ``blocks_per_chunk`` compiled blocks; ``on_block(steps)`` after
-    each (the progress bar). The next block is queued before the last one's sums are
-    fetched, so the device never waits for the host; the waits raise ``Interrupted``
-    on SIGINT. Returns (state, the chunk's host logs)."""
+@dataclass
+class Kept:
+    """What an interrupt keeps: the chunks checkpointed (1..saved; None: none) and the
+    blocks of chunk ``saved + 1`` in a partial checkpoint."""
+
+    saved: int | None = None
+    partial_blocks: int = 0
+
+
+class MidChunk:
+    """Chunk ``chunk``'s partial checkpoints: due by ``timer``, saved into ``partials``,
+    recorded in ``kept``; ``t0``: its start (``time.perf_counter``); ``resumed``: the
+    ``midchunk.Partial`` it continues."""
+
+    def __init__(self, partials, timer, kept: Kept, chunk: int, t0: float, resumed=None):
+        self.partials, self.timer, self.kept, self.t0 = partials, timer, kept, t0
+        self.chunk, self.resumed = chunk, resumed
+        self.before = 0.0 if resumed is None else resumed.seconds
+
+    def seconds(self) -> float:
+        """The chunk's wall time so far, blocks before a resume included."""
+        return self.before + time.perf_counter() - self.t0
+
+    def save(self, state, sums: dict, blocks: int) -> None:
+        """Save the state after ``blocks`` blocks and their summed logs ``sums``."""
+        self.partials.save(state, sums, self.seconds())
+        self.kept.saved, self.kept.partial_blocks = self.chunk - 1 or None, blocks
+        self.timer.reset()
+
+
+def _fetch(tree):
+    """A block's sums on the host, waiting interruptibly."""
+    interrupt.wait_ready(tree)
+    return distributed.fetch(tree)
+
+
+def _run_chunk(trainer: Trainer, run_block, state: TrainState, on_block, mid: MidChunk):
+    """One chunk as ``blocks_per_chunk`` compiled blocks (those after ``mid.resumed``'s
+    when it continues one); ``on_block(steps)`` after each (the progress bar). The next
+    block is queued before the last one's sums are fetched, so the device never waits
+    for the host, except when a partial checkpoint is due (``mid.timer``): then after
+    the block, with the state and the chunk's running sum. The waits raise
+    ``Interrupted`` on SIGINT. Returns (state, the chunk's host logs)."""
     steps = trainer.block_iterations * trainer.config.num_envs
-    sums, pending = [], None
-    for _ in range(trainer.blocks_per_chunk):
+    blocks = trainer.blocks_per_chunk
+    done, sums = (0, []) if mid.resumed is None else (mid.resumed.blocks, [mid.resumed.sums])
+    pending = None
+    for block in range(done + 1, blocks + 1):
         state, block_sums = run_block(state)
         if pending is not None:
-            interrupt.wait_ready(pending)
-            sums.append(distributed.fetch(pending))
+            sums.append(_fetch(pending))
             on_block(steps)
         pending = block_sums
-    interrupt.wait_ready(pending)
-    sums.append(distributed.fetch(pending))
-    on_block(steps)
+        if block < blocks and mid.timer.due():
+            sums = [midchunk.add_sums([*sums, _fetch(pending)])]
+            on_block(steps)
+            pending = None
+            mid.save(state, sums[0], block)
+    if pending is not None:
+        sums.append(_fetch(pending))
+        on_block(steps)
     return state, jax.tree.map(np.asarray, combine(sums))
 
 
