@@ -13,7 +13,7 @@ import jax
 import numpy as np
 
 from jaxogn.agents import make_agent
-from jaxogn.analysis.tables import markdown_table
+from jaxogn.analysis.tables import markdown_table, thousands
 from jaxogn.config import TrainConfig, make_config
 from jaxogn.methods import COST_TABLE
 from jaxogn.training.environments import env_params
@@ -75,5 +75,5 @@ def format_table(rows: list[dict]) -> str:
     """Markdown table of complexity rows (thousands separated by spaces)."""
     header = ["method", "learning params", "learning MACs", "evaluation params", "evaluation MACs"]
     keys = ("learning_params", "learning_macs", "eval_params", "eval_macs")
-    body = [[r["method"], *(f"{r[k]:,}".replace(",", " ") for k in keys)] for r in rows]
+    body = [[r["method"], *(thousands(r[k]) for k in keys)] for r in rows]
     return markdown_table(header, body, align="l" + "r" * len(keys))

@@ -162,11 +162,13 @@ def improvement_figure(
 
 @dataclass(frozen=True)
 class Arena:
-    """Geometry drawn under trajectories, m: flight-area corners, goal-zone radii, start."""
+    """Geometry drawn under trajectories, m: flight-area corners, the task's radii
+    (risk distance D_risk, goal distance D_g, goal zone's outer radius), start."""
 
     low: np.ndarray
     high: np.ndarray
     d_risk: float
+    d_goal: float
     goal_outer: float
     start: np.ndarray
 
@@ -243,7 +245,8 @@ def trajectories_figure(
             facecolor=GOAL_COLOUR,
             alpha=0.3,
             edgecolor=GOAL_COLOUR,
-            label=f"goal zone ({arena.d_risk:.2f}-{arena.goal_outer:.2f} m)",
+            label=f"goal zone ({arena.d_risk:.2f}-{arena.goal_outer:.2f} m, "
+            f"D_g = {arena.d_goal:.3g} m)",
         ),
         Patch(facecolor=RISK_COLOUR, label=f"risk zone (< {arena.d_risk:.2f} m)"),
         Patch(fill=False, edgecolor=AREA_COLOUR, label="flight area"),

@@ -24,9 +24,15 @@ from jaxogn.analysis.figures import (
     trajectories_figure,
 )
 from jaxogn.analysis.runs import COST_KEYS, NAV_KEYS, TRAJECTORY_ARRAYS, ReportError, Run
-from jaxogn.analysis.tables import Markdown, markdown_table
+from jaxogn.analysis.tables import Markdown, markdown_table, thousands
 from jaxogn.env import CAUSES
-from jaxogn.task.params import AREA_HIGH, AREA_LOW, PAPER_REAL_WORLD_TARGETS, TaskParams
+from jaxogn.task.params import (
+    AREA_HIGH,
+    AREA_LOW,
+    PAPER_REAL_WORLD_TARGETS,
+    TaskParams,
+    make_task,
+)
 
 
 @dataclass(frozen=True)
@@ -210,7 +216,7 @@ def navigation_section(ctx: Context) -> None:
             "success rate (SR), success weighted by path length (SPL) and distance to "
             "success (DTS): the distance from the final position to the goal ring, "
             "max(0, d - D_g) + max(0, D_risk - d) with d the final distance to the target "
-            "(D_risk = 0.22 m, D_g = 0.345 m), so an episode that ends by crashing into "
+            f"({_radii(ctx.runs)}), so an episode that ends by crashing into "
             "the risk disk scores its depth into the disk, not 0. Runs recorded before "
             "this definition (jaxogn < 0.2) logged max(0, d - D_g)."
         )
@@ -235,7 +241,11 @@ def navigation_section(ctx: Context) -> None:
         ctx.md.table(
             ["method", "step", "SR (%)", "SPL (%)", "DTS (m)", "return"],
             [
-                [m, f"{step:,}", *(f.format(*v[2 * i : 2 * i + 2]) for i, f in enumerate(formats))]
+                [
+                    m,
+                    thousands(step),
+                    *(f.format(*v[2 * i : 2 * i + 2]) for i, f in enumerate(formats)),
+                ]
                 for m, step, *v in rows
             ],
         )
@@ -279,7 +289,7 @@ def complexity_section(ctx: Context) -> None:
     ctx.md.heading(2, "Complexity")
     ctx.md.table(
         ["method", "learning params", "learning MACs", "eval params", "eval MACs"],
-        [[r[0], *(f"{v:,}" for v in r[1:])] for r in rows],
+        [[r[0], *(thousands(v) for v in r[1:])] for r in rows],
     )
     _csv(ctx.out_dir / "tables" / "complexity.csv", ["method", *COST_KEYS], rows)
     ctx.md.link("CSV", "tables/complexity.csv")
@@ -356,8 +366,8 @@ def runs_table(runs: dict[str, Run]) -> str:
                 m,
                 f"`{r.path}`",
                 r.mean_returns.shape[0],
-                f"{int(r.steps[-1]):,}",
-                ", ".join(f"{int(s):,}" for s in r.steps),
+                thousands(r.steps[-1]),
+                ", ".join(thousands(s) for s in r.steps),
                 cfg.get("preset", "?"),
                 cfg.get("backend", "?"),
             ]
@@ -381,11 +391,12 @@ def _trajectories(run: Run, targets, seed: int, out_dir: Path) -> list[tuple[str
     missing = [k for k in (*TRAJECTORY_ARRAYS, "targets", "start") if k not in ep]
     if missing:
         raise ReportError(f"{run.files[-1]} lacks {', '.join(missing)}")
-    task = TaskParams()
+    task = run_task(run)
     arena = Arena(
         np.asarray(AREA_LOW),
         np.asarray(AREA_HIGH),
         float(task.d_risk),
+        float(task.d_goal),
         float(task.goal_outer),
         ep["start"].astype(float),
     )
@@ -399,7 +410,7 @@ def _trajectories(run: Run, targets, seed: int, out_dir: Path) -> list[tuple[str
         success = ep["success"][seed, k].astype(bool)
         where = "({:.2f}, {:.2f}, {:.2f}) m".format(*grid[k])
         title = (
-            f"{run.method}, seed {seed}, step {step:,}: target {k} {where}, "
+            f"{run.method}, seed {seed}, step {thousands(step)}: target {k} {where}, "
             f"SR {100 * success.mean():.0f} % of {success.size} "
             f"trial{'' if success.size == 1 else 's'}"
         )
@@ -420,6 +431,35 @@ def _trajectories(run: Run, targets, seed: int, out_dir: Path) -> list[tuple[str
 
 def _ci(point, low, high) -> str:
     return f"{float(point):.3f} [{float(low):.3f}, {float(high):.3f}]"
+
+
+def run_task(run: Run) -> TaskParams:
+    """The run's task (config.json's task overrides; the paper task for runs without)."""
+    try:
+        return make_task(run.config.get("task"))
+    except (TypeError, ValueError):
+        return TaskParams()
+
+
+def _radii(runs: dict[str, Run]) -> str:
+    """'D_risk = 0.22 m, D_g = 0.345 m' of the runs' tasks (each run's where they differ)."""
+    radii = {
+        m: f"D_risk = {float(t.d_risk):.3g} m, D_g = {float(t.d_goal):.3g} m"
+        for m, t in ((m, run_task(r)) for m, r in runs.items())
+    }
+    if len(set(radii.values())) == 1:
+        return next(iter(radii.values()))
+    return "; ".join(f"{m}: {v}" for m, v in radii.items())
+
+
+def _chunk_sizes(runs: dict[str, Run]) -> str:
+    """'9 000 env steps per seed' of the runs' chunks (per run where they differ)."""
+    sizes = {m: r.config.get("chunk_steps") for m, r in runs.items()}
+    if None in sizes.values():
+        return "its env steps per seed"
+    if len(set(sizes.values())) == 1:
+        return f"{thousands(next(iter(sizes.values())))} env steps per seed"
+    return "env steps per seed: " + ", ".join(f"{m} {thousands(n)}" for m, n in sizes.items())
 
 
 def _slug(name: str) -> str:
@@ -458,7 +498,7 @@ def diagnostics_section(ctx: Context) -> None:
         return
     ctx.md.heading(2, "Training diagnostics")
     ctx.md.text(
-        "Per chunk (9 000 env steps at the paper preset): mean over the chunk's updates, "
+        f"Per chunk ({_chunk_sizes(ctx.runs)}): mean over the chunk's updates, "
         "then mean (line) and standard deviation (band) across seeds."
     )
     rows = []

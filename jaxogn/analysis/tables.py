@@ -5,6 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 
+def thousands(n: int) -> str:
+    """An integer with its thousands apart, as the README writes them: '19 260'."""
+    return f"{int(n):,}".replace(",", " ")
+
+
 def markdown_table(header: list[str], rows: list[list], align: str | None = None) -> str:
     """A GitHub markdown table; cells are written with ``str`` (no trailing newline).
     ``align``: one letter per column, 'l' (default) or 'r' (right-aligned numbers)."""
