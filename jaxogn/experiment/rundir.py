@@ -6,7 +6,8 @@ Layout::
     RUN/metrics.jsonl        one JSON line per chunk and per evaluation
     RUN/eval/step_<N>.npz    per-episode arrays at env step N (per seed)
     RUN/checkpoints/<chunk>/ orbax checkpoints of the whole TrainState
-    RUN/figures/             figures of ``jaxogn report``
+    RUN/checkpoints-partial/<iteration>/  the latest time-based checkpoint inside a
+                             chunk (``jaxogn.experiment.midchunk``)
 
 A sweep (``jaxogn.training.sweep``) is a directory of run directories, one per point::
 
