@@ -1,8 +1,10 @@
 """What the host loop tells a newcomer: how long a paper-preset run takes on a CPU.
 
-``CpuEstimate`` times the blocks of a run; the first block after learning starts
-(the first with gradient updates, so at the full per-iteration cost) gives the
-estimate, once, with a pointer to the quicker presets.
+Before compiling, ``CpuEstimate.table_line`` gives a first estimate from the rates
+measured on the 2-core development CPU (``CPU_RATES``); then ``CpuEstimate`` times
+the blocks of the run, and the first block after learning starts (the first with
+gradient updates, so at the full per-iteration cost) gives this machine's estimate,
+once, with a pointer to the quicker presets.
 """
 
 from __future__ import annotations
@@ -22,6 +24,26 @@ def format_duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
+#: Env steps per second of all 5 seeds of the paper preset on the 2-core development
+#: CPU (BENCHMARKS.md, "Development CPU", 2026-12-13), by method, else by algorithm.
+CPU_RATES = {
+    "TD3": 50.0,
+    "TD3-AmelPredSto": 64.0,
+    "SAC": 70.0,
+    "SAC-AmelPredSto": 55.0,
+    "td3": 50.0,
+    "sac": 55.0,
+    "dqn": 3853.0,
+}
+
+
+def table_seconds(config: TrainConfig) -> float:
+    """Training seconds of ``config`` at ``CPU_RATES``: the env steps of all its seeds
+    at the rate of all 5 (compute-bound on two cores: more seeds, more time)."""
+    rate = CPU_RATES.get(config.method, CPU_RATES[config.agent.algo])
+    return config.total_steps * config.num_seeds / rate
+
+
 class CpuEstimate:
     """Per-block timer of a run on ``platform``; ``block_done`` returns the estimate
     line once (a paper-preset run on a CPU only), else None.
@@ -38,6 +60,17 @@ class CpuEstimate:
         self.iteration = iteration
         self.active = platform == "cpu" and config.preset == "paper"
         self.t_last = time.perf_counter()
+
+    def table_line(self) -> str | None:
+        """The estimate before compiling, from ``CPU_RATES`` (when ``active``)."""
+        if not self.active:
+            return None
+        return (
+            f"the paper preset takes about {format_duration(table_seconds(self.config))} of "
+            "training on the 2-core development CPU (BENCHMARKS.md); this CPU's own estimate "
+            "follows after the first block with updates; for a quicker look use "
+            "--preset fast, or --preset smoke (seconds)"
+        )
 
     def chunk_started(self) -> None:
         """Restart the timer (the host work between chunks is not a block's time)."""

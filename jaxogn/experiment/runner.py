@@ -198,15 +198,19 @@ def run(
         layout = distributed.describe(trainer.mesh, trainer.num_runs, trainer.padded_runs)
         say(f"[{config.method}] {layout}")
         chunk = start + 1
+        iteration = start * config.iterations_per_chunk
+        if resumed is not None:
+            iteration += resumed.blocks * trainer.block_iterations
+        platform = trainer.mesh.devices.flat[0].platform
+        estimate = CpuEstimate(config, platform, trainer.block_iterations, iteration)
+        if estimate.table_line() is not None:
+            say(f"[{config.method}] {estimate.table_line()}")
         t0 = time.perf_counter()
         say(f"[{config.method}] {compiling_line(trainer)}")
         run_block, evaluate = interrupt.wait_for(
             lambda: (trainer.block.lower(state).compile(), trainer.evaluate.lower(state).compile())
         )
         say(f"[{config.method}] compiled in {time.perf_counter() - t0:.1f} s")
-        iteration = start * config.iterations_per_chunk
-        if resumed is not None:
-            iteration += resumed.blocks * trainer.block_iterations
         bar = tqdm(
             total=config.total_steps,
             initial=iteration * config.num_envs,
@@ -215,8 +219,6 @@ def run(
             dynamic_ncols=True,
             desc=config.method,
         )
-        platform = trainer.mesh.devices.flat[0].platform
-        estimate = CpuEstimate(config, platform, trainer.block_iterations, iteration)
 
         def on_block(steps: int) -> None:
             bar.update(steps)
