@@ -49,6 +49,7 @@ def test_resume_inside_a_chunk_gives_the_uninterrupted_run(uninterrupted, tmp_pa
     assert [r["chunk"] for r in records if r["kind"] == "chunk"] == [2]
     assert deterministic(lines(out)) == deterministic(lines(want_dir))
     assert_trees_close(want_state, got_state, 0.0)
+    assert not (out / "checkpoints-partial").exists()  # superseded once the run is done
     files = sorted(p.name for p in (out / "eval").iterdir())
     assert files == sorted(p.name for p in (want_dir / "eval").iterdir())
 

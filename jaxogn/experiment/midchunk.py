@@ -9,13 +9,15 @@ holding the train state after a block, the chunk's log sums so far and its secon
 The blocks' sums are added in order into one running sum, with or without a partial
 checkpoint, so a chunk resumed from one adds its remaining blocks to the same sum as an
 uninterrupted chunk: the same state and the same metrics records. Only the latest
-partial checkpoint is kept; a resume uses it when it lies beyond the last chunk
-checkpoint and the blocks still fit it (the same block length).
+partial checkpoint is kept, and none once the run is done; a resume uses it when it
+lies beyond the last chunk checkpoint and the blocks still fit it (the same block
+length).
 """
 
 from __future__ import annotations
 
 import functools
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,6 +100,13 @@ class PartialCheckpoints:
             blocks=(step % per_chunk) // trainer.block_iterations,
             seconds=float(item["seconds"]),
         )
+
+    def discard(self, writer: bool) -> None:
+        """Delete the partial checkpoints (a finished run's are superseded); only the
+        ``writer`` process deletes."""
+        self.store.close()
+        if writer:
+            shutil.rmtree(self.store.path, ignore_errors=True)
 
     def close(self) -> None:
         self.store.close()

@@ -276,6 +276,9 @@ def run(
             interrupt.check()
         if root is not None:
             _write_summary(root, writer)
+        if end == config.num_chunks:
+            checkpoints.manager.wait_until_finished()
+            partials.discard(writer)
     except Interrupted:
         partial = kept.partial_blocks * trainer.block_iterations * config.num_envs
         raise Interrupted(kept.saved, chunk, config.num_chunks, partial) from None
