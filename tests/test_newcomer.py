@@ -38,10 +38,11 @@ def test_a_users_jax_cache_variable_is_kept(monkeypatch, tmp_path):
     assert not (tmp_path / "ours").exists()
 
 
-def test_no_compile_cache_flag(monkeypatch, tmp_path):
+@pytest.mark.parametrize("argv", [["train", compile_cache.FLAG], ["bench", "--quick"]])
+def test_no_compile_cache_flag_and_bench(monkeypatch, tmp_path, argv):
     monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
     monkeypatch.setenv("JAXOGN_CACHE_DIR", str(tmp_path / "ours"))
-    assert compile_cache.configure(["train", compile_cache.FLAG]) is None
+    assert compile_cache.configure(argv) is None
     assert not (tmp_path / "ours").exists()
 
 

@@ -5,7 +5,8 @@ disk, so a second run of the same shape, every ``--resume`` and every ``eval`` l
 it instead. Where it lives, in order:
 
 - ``JAX_COMPILATION_CACHE_DIR`` when set: JAX's own variable, left as the user set it;
-- ``--no-compile-cache``, or ``JAXOGN_CACHE_DIR=off``: no cache;
+- ``--no-compile-cache``, ``JAXOGN_CACHE_DIR=off``, or ``jaxogn bench`` (which
+  measures compilation): no cache;
 - ``JAXOGN_CACHE_DIR``: that folder;
 - else ``$XDG_CACHE_HOME/jaxogn/jax`` (default ``~/.cache/jaxogn/jax``).
 """
@@ -37,7 +38,7 @@ def configure(argv: list[str]) -> str | None:
 
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return os.environ["JAX_COMPILATION_CACHE_DIR"]
-    path = None if FLAG in argv else cache_dir()
+    path = None if FLAG in argv or argv[:1] == ["bench"] else cache_dir()
     if path is None:
         return None
     try:
