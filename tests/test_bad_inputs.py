@@ -111,6 +111,8 @@ CASES = [
      str(_read_only_folder(t) / "run")], 2, ["cannot write", "--out"], []),
     ("export-out-read-only", None, lambda r, t: ["export", str(r), "--format", "npz", "--out",
      str(_read_only_folder(t) / "policy.npz")], 2, ["cannot write"], []),
+    ("eval-out-read-only", None, lambda r, t: ["eval", str(r), "--out",
+     str(_read_only_folder(t) / "eval.npz")], 2, ["cannot write"], []),
     ("report-out-a-file", _report_out_file, lambda r, t: ["report", str(r), "--out",
      str(r.parent / "report.txt")], 2, ["is a file"], ["Errno"]),
     ("truncated-checkpoint", _truncated_checkpoint, lambda r, t: ["eval", str(r)],

@@ -148,6 +148,8 @@ def cmd_eval(args) -> int:
         chunk, path = int(path.name), path.parent.parent
     if not (path / "config.json").exists():
         raise UsageError(f"{args.checkpoint}: not a run directory or checkpoint (no config.json)")
+    if args.out:
+        _check_writable(Path(args.out))
     trainer, state, chunk = runner.restore(path, chunk, devices=args.devices)
     changes = {}
     if args.trials is not None:
@@ -165,10 +167,26 @@ def cmd_eval(args) -> int:
     if args.out:
         import numpy as np
 
-        np.savez_compressed(args.out, **runner.eval_arrays(trainer, results, step))
-        Path(str(args.out) + ".json").write_text(json.dumps(record) + "\n")
+        try:
+            np.savez_compressed(args.out, **runner.eval_arrays(trainer, results, step))
+            Path(str(args.out) + ".json").write_text(json.dumps(record) + "\n")
+        except OSError as e:
+            raise UsageError(
+                f"cannot write {args.out} ({e.strerror or type(e).__name__})"
+            ) from None
         print(f"wrote {args.out}")
     return 0
+
+
+def _check_writable(out: Path) -> None:
+    """``UsageError`` unless ``out``'s folder exists and may be written (before the
+    slow part of a command)."""
+    from jaxogn.export import ExportError, check_writable
+
+    try:
+        check_writable(out)
+    except ExportError as e:
+        raise UsageError(str(e)) from None
 
 
 def _saved_chunks(checkpoints: Path) -> list[str]:
