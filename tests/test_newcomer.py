@@ -14,7 +14,7 @@ from jaxogn.cli import compile_cache
 from jaxogn.cli.main import interrupted_line
 from jaxogn.config import make_config
 from jaxogn.experiment.memory import format_bytes
-from jaxogn.experiment.progress import CpuEstimate
+from jaxogn.experiment.progress import table_line
 
 
 @pytest.mark.parametrize(
@@ -63,10 +63,10 @@ def test_interrupted_line_counts_a_partial_checkpoint(saved, chunk, partial, kep
 
 def test_cpu_estimate_before_compiling():
     paper = make_config("td3", "amelpred-sto", "paper")
-    line = CpuEstimate(paper, "cpu", 50, 0).table_line()
+    line = table_line(paper, "cpu")
     assert "9.8 h" in line and "--preset smoke" in line
-    assert CpuEstimate(paper, "gpu", 1000, 0).table_line() is None
-    assert CpuEstimate(make_config("td3", "none", "smoke"), "cpu", 50, 0).table_line() is None
+    assert table_line(paper, "gpu") is None
+    assert table_line(make_config("td3", "none", "smoke"), "cpu") is None
 
 
 def test_render_outputs(tmp_path, monkeypatch):

@@ -1,6 +1,6 @@
 """What the host loop tells a newcomer: how long a paper-preset run takes on a CPU.
 
-Before compiling, ``CpuEstimate.table_line`` gives a first estimate from the rates
+Before compiling, ``table_line`` gives a first estimate from the rates
 measured on the 2-core development CPU (``CPU_RATES``); then ``CpuEstimate`` times
 the blocks of the run, and the first block after learning starts (the first with
 gradient updates, so at the full per-iteration cost) gives this machine's estimate,
@@ -44,6 +44,24 @@ def table_seconds(config: TrainConfig) -> float:
     return config.total_steps * config.num_seeds / rate
 
 
+def estimated(config: TrainConfig, platform: str) -> bool:
+    """Whether a run gets the estimates: a paper-preset run on a CPU."""
+    return platform == "cpu" and config.preset == "paper"
+
+
+def table_line(config: TrainConfig, platform: str) -> str | None:
+    """The estimate before anything compiles, from ``CPU_RATES`` (None when not
+    ``estimated``)."""
+    if not estimated(config, platform):
+        return None
+    return (
+        f"the paper preset takes about {format_duration(table_seconds(config))} of "
+        "training on the 2-core development CPU (BENCHMARKS.md); this CPU's own estimate "
+        "follows after the first block with updates; for a quicker look use "
+        "--preset fast, or --preset smoke (seconds)"
+    )
+
+
 class CpuEstimate:
     """Per-block timer of a run on ``platform``; ``block_done`` returns the estimate
     line once (a paper-preset run on a CPU only), else None.
@@ -58,19 +76,8 @@ class CpuEstimate:
         self.config = config
         self.block = block_iterations
         self.iteration = iteration
-        self.active = platform == "cpu" and config.preset == "paper"
+        self.active = estimated(config, platform)
         self.t_last = time.perf_counter()
-
-    def table_line(self) -> str | None:
-        """The estimate before compiling, from ``CPU_RATES`` (when ``active``)."""
-        if not self.active:
-            return None
-        return (
-            f"the paper preset takes about {format_duration(table_seconds(self.config))} of "
-            "training on the 2-core development CPU (BENCHMARKS.md); this CPU's own estimate "
-            "follows after the first block with updates; for a quicker look use "
-            "--preset fast, or --preset smoke (seconds)"
-        )
 
     def chunk_started(self) -> None:
         """Restart the timer (the host work between chunks is not a block's time)."""

@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 from jaxogn.config import CHECKPOINT_MINUTES, ConfigError, TrainConfig, validate, with_variants
 from jaxogn.experiment import interrupt, memory, midchunk, sweep_summary
 from jaxogn.experiment.interrupt import Interrupted
-from jaxogn.experiment.progress import CpuEstimate
+from jaxogn.experiment.progress import CpuEstimate, table_line
 from jaxogn.experiment.rundir import (
     SWEEP_FILE,
     Checkpoints,
@@ -161,6 +161,9 @@ def run(
     )
     say = tqdm.write if writer else lambda line: None
     say(f"run directory: {out_dir}")
+    platform = trainer.mesh.devices.flat[0].platform
+    if table_line(config, platform) is not None:
+        say(f"[{config.method}] {table_line(config, platform)}")
     records = []
 
     def emit(point: int, record):
@@ -201,10 +204,7 @@ def run(
         iteration = start * config.iterations_per_chunk
         if resumed is not None:
             iteration += resumed.blocks * trainer.block_iterations
-        platform = trainer.mesh.devices.flat[0].platform
         estimate = CpuEstimate(config, platform, trainer.block_iterations, iteration)
-        if estimate.table_line() is not None:
-            say(f"[{config.method}] {estimate.table_line()}")
         t0 = time.perf_counter()
         say(f"[{config.method}] {compiling_line(trainer)}")
         run_block, evaluate = interrupt.wait_for(
