@@ -10,8 +10,8 @@ The blocks' sums are added in order into one running sum, with or without a part
 checkpoint, so a chunk resumed from one adds its remaining blocks to the same sum as an
 uninterrupted chunk: the same state and the same metrics records. Only the latest
 partial checkpoint is kept, and none once the run is done; a resume uses it when it
-lies beyond the last chunk checkpoint and the blocks still fit it (the same block
-length).
+lies beyond the last chunk checkpoint and the run still fits it (the same block length
+and device count), else the chunk checkpoint.
 """
 
 from __future__ import annotations
@@ -75,12 +75,15 @@ class PartialCheckpoints:
 
     def usable(self, trainer, after_chunk: int) -> int | None:
         """The latest partial checkpoint's iteration if it lies inside chunk
-        ``after_chunk + 1`` or later, on a block boundary of ``trainer``; else None."""
+        ``after_chunk + 1`` or later, on a block boundary of ``trainer`` and in its
+        layout (saved on as many devices); else None."""
         step = self.store.latest()
         per_chunk = trainer.config.iterations_per_chunk
         if step is None or step <= after_chunk * per_chunk:
             return None
-        return step if (step % per_chunk) % trainer.block_iterations == 0 else None
+        if (step % per_chunk) % trainer.block_iterations:
+            return None
+        return step if self.store.saved_runs(step, ("state",)) == trainer.padded_runs else None
 
     def restore(self, trainer, step: int) -> Partial:
         """The partial checkpoint at iteration ``step`` in ``trainer``'s layout."""

@@ -332,11 +332,14 @@ class Checkpoints:
             return None
         return self.manager.latest_step()
 
-    def saved_runs(self, chunk: int) -> int:
-        """Length of the run axis (padding included) of the state saved at ``chunk``."""
+    def saved_runs(self, chunk: int, state: tuple[str, ...] = ()) -> int:
+        """Length of the run axis (padding included) of the state saved at ``chunk``
+        (under the keys ``state`` of the saved tree)."""
         with self._readable(chunk):
-            leaves = jax.tree.leaves(self.manager.item_metadata(chunk).tree["seeds"])
-            return leaves[0].shape[0]
+            tree = self.manager.item_metadata(chunk).tree
+            for key in state:
+                tree = tree[key]
+            return jax.tree.leaves(tree["seeds"])[0].shape[0]
 
     def restore(self, chunk: int, abstract):
         """The state saved at ``chunk`` with the shapes, dtypes and shardings of
