@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from jaxogn.config import BACKENDS, PRESET_HELP, PRESETS, TASK_HELP, TASK_PRESETS, ConfigError
+from jaxogn.config import (
+    BACKENDS,
+    CHECKPOINT_MINUTES,
+    PRESET_HELP,
+    PRESETS,
+    TASK_HELP,
+    TASK_PRESETS,
+    ConfigError,
+)
 from jaxogn.methods import ALGOS, OBSERVATIONS, REPRS
 from jaxogn.protocol import AUTHORS
 
@@ -195,7 +203,15 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
         help="chunks between checkpoints (default 1: Ctrl-C loses at most the chunk "
         "in progress; the last chunk always saves)",
     )
+    p.add_argument(
+        "--checkpoint-minutes",
+        type=positive_float,
+        default=CHECKPOINT_MINUTES,
+        help="minutes of training after which a checkpoint is due as well, inside a "
+        "chunk too (default %(default)g: Ctrl-C loses at most that much work)",
+    )
     add_devices_flag(p)
+    add_cache_flag(p)
     p.add_argument(
         "--resume", action="store_true", help="continue an existing run from its last checkpoint"
     )
@@ -258,6 +274,16 @@ def config_from_args(args, algo: str, repr_kind: str, observation: str | None):
         observation=observation or "ts",
         backend=args.backend or "analytic",
         **run,
+    )
+
+
+def add_cache_flag(p: argparse.ArgumentParser) -> None:
+    """``--no-compile-cache`` (read by ``jaxogn.cli.compile_cache`` before parsing)."""
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="compile afresh and keep nothing (default: compiled programs are cached in "
+        "~/.cache/jaxogn/jax, or JAXOGN_CACHE_DIR; JAXOGN_CACHE_DIR=off turns it off)",
     )
 
 

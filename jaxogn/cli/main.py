@@ -24,11 +24,13 @@ import shlex
 import sys
 from pathlib import Path
 
+from jaxogn.cli import compile_cache
 from jaxogn.cli.export import add_export_parser
 from jaxogn.cli.flags import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
     UsageError,
+    add_cache_flag,
     add_config_flags,
     add_devices_flag,
     add_task_flag,
@@ -63,6 +65,7 @@ def cmd_train(args) -> int:
             resume=args.resume,
             force=args.force,
             checkpoint_every=args.checkpoint_every,
+            checkpoint_minutes=args.checkpoint_minutes,
             progress=not args.no_progress,
             devices=args.devices,
             sweep=sweep,
@@ -94,18 +97,26 @@ def resume_command(argv: list[str], out: Path) -> str:
 
 def interrupted_line(e, out: Path, chunk_steps: int, argv: list[str]) -> str:
     """The one line printed on Ctrl-C: what is kept, what is lost, how to resume.
-    ``e``: the runner's ``Interrupted`` (last checkpointed chunk, chunk running)."""
-    saved = e.saved or 0
-    if saved:
-        kept = f"kept chunks 1-{saved} of {e.chunks} (step {saved * chunk_steps}) in {out}"
+    ``e``: the runner's ``Interrupted`` (last checkpointed chunk, steps of the next in a
+    partial checkpoint, chunk running)."""
+    saved, partial = e.saved or 0, e.partial
+    step = saved * chunk_steps + partial
+    part = f"{partial} steps of chunk {saved + 1}"
+    if saved and partial:
+        kept = f"kept chunks 1-{saved} and {part} of {e.chunks} (step {step}) in {out}"
+    elif saved:
+        kept = f"kept chunks 1-{saved} of {e.chunks} (step {step}) in {out}"
+    elif partial:
+        kept = f"kept {part} of {e.chunks} (step {step}) in {out}"
     else:
         kept = f"no checkpoint yet in {out}"
+    rest = "the rest of " if partial else ""
     if e.chunk <= saved:
         lost = "nothing lost"
     elif e.chunk == saved + 1:
-        lost = f"lost the unfinished chunk {e.chunk}"
+        lost = f"lost {rest}the unfinished chunk {e.chunk}"
     else:
-        lost = f"lost chunks {saved + 1}-{e.chunk} (the last unfinished)"
+        lost = f"lost {rest}chunks {saved + 1}-{e.chunk} (the last unfinished)"
     return f"jaxogn train: interrupted: {kept}, {lost}; resume with: {resume_command(argv, out)}"
 
 
@@ -137,6 +148,8 @@ def cmd_eval(args) -> int:
         chunk, path = int(path.name), path.parent.parent
     if not (path / "config.json").exists():
         raise UsageError(f"{args.checkpoint}: not a run directory or checkpoint (no config.json)")
+    if args.out:
+        _check_writable(Path(args.out))
     trainer, state, chunk = runner.restore(path, chunk, devices=args.devices)
     changes = {}
     if args.trials is not None:
@@ -154,10 +167,26 @@ def cmd_eval(args) -> int:
     if args.out:
         import numpy as np
 
-        np.savez_compressed(args.out, **runner.eval_arrays(trainer, results, step))
-        Path(str(args.out) + ".json").write_text(json.dumps(record) + "\n")
+        try:
+            np.savez_compressed(args.out, **runner.eval_arrays(trainer, results, step))
+            Path(str(args.out) + ".json").write_text(json.dumps(record) + "\n")
+        except OSError as e:
+            raise UsageError(
+                f"cannot write {args.out} ({e.strerror or type(e).__name__})"
+            ) from None
         print(f"wrote {args.out}")
     return 0
+
+
+def _check_writable(out: Path) -> None:
+    """``UsageError`` unless ``out``'s folder exists and may be written (before the
+    slow part of a command)."""
+    from jaxogn.export import ExportError, check_writable
+
+    try:
+        check_writable(out)
+    except ExportError as e:
+        raise UsageError(str(e)) from None
 
 
 def _saved_chunks(checkpoints: Path) -> list[str]:
@@ -199,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_task_flag(p, default=None)
     add_devices_flag(p)
+    add_cache_flag(p)
     p.add_argument(
         "--out", default=None, help="write the per-episode arrays to this .npz (default: none)"
     )
@@ -257,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
 
     initialize_distributed()  # multi-host when the standard variables are set
     argv = sys.argv[1:] if argv is None else list(argv)
+    compile_cache.configure(argv)
     if argv and argv[0] in DELEGATED:
         try:
             return _delegated_main(argv[0])(argv[1:])
@@ -276,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, UsageError, RunDirError, FileNotFoundError) as e:
         print(f"jaxogn {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:  # outside the train loop, or a second Ctrl-C
+    except KeyboardInterrupt:  # outside the train loop
         print(f"jaxogn {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 

@@ -1,10 +1,12 @@
 """Ctrl-C for the host loop: a flag set by SIGINT, and waits that notice it.
 
-While a function decorated ``interruptible`` runs, SIGINT only sets a flag (a second
-one raises ``KeyboardInterrupt`` at once). The loop waits for compilation, blocks and
-evaluations with ``wait_for`` / ``wait_ready``, which poll the work and raise
-``Interrupted`` within ``POLL_S`` of the signal; host work between the waits (metrics
-lines, evaluation files, checkpoint saves) is never cut in half.
+While a function decorated ``interruptible`` runs, SIGINT only sets a flag, and so
+does a second one (``timeout -s INT`` and impatient hands send several): the answer,
+one line with the resume command, comes from the first wait that notices it. The
+loop waits for compilation, blocks and evaluations with ``wait_for`` and
+``wait_ready``, which poll the work and raise ``Interrupted`` within ``POLL_S`` of the
+signal; host work between the waits (metrics lines, evaluation files, checkpoint
+saves) is never cut in half.
 """
 
 from __future__ import annotations
@@ -22,11 +24,12 @@ POLL_S = 0.05
 
 class Interrupted(Exception):
     """SIGINT arrived. ``saved``: the last chunk with a checkpoint (None: none);
-    ``chunk``: the chunk that was running; ``chunks``: the run's total."""
+    ``chunk``: the chunk that was running; ``chunks``: the run's total; ``partial``:
+    env steps per seed of chunk ``saved + 1`` kept in a partial checkpoint."""
 
-    def __init__(self, saved: int | None = None, chunk: int = 0, chunks: int = 0):
+    def __init__(self, saved: int | None = None, chunk: int = 0, chunks: int = 0, partial: int = 0):
         super().__init__("interrupted")
-        self.saved, self.chunk, self.chunks = saved, chunk, chunks
+        self.saved, self.chunk, self.chunks, self.partial = saved, chunk, chunks, partial
 
 
 class _Flag:
@@ -63,7 +66,6 @@ def interruptible(fn: Callable) -> Callable:
 
 def _handler(signum, frame):
     _FLAG.set = True
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # a second one: at once
 
 
 def check() -> None:

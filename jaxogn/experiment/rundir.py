@@ -6,7 +6,8 @@ Layout::
     RUN/metrics.jsonl        one JSON line per chunk and per evaluation
     RUN/eval/step_<N>.npz    per-episode arrays at env step N (per seed)
     RUN/checkpoints/<chunk>/ orbax checkpoints of the whole TrainState
-    RUN/figures/             figures of ``jaxogn report``
+    RUN/checkpoints-partial/<iteration>/  the latest time-based checkpoint inside a
+                             chunk (``jaxogn.experiment.midchunk``)
 
 A sweep (``jaxogn.training.sweep``) is a directory of run directories, one per point::
 
@@ -31,6 +32,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
@@ -64,10 +66,23 @@ def read_config(path: Path) -> TrainConfig:
         ) from None
 
 
+@contextlib.contextmanager
+def writing(path: Path):
+    """An ``OSError`` while creating ``path`` (read-only folder, full disk) as a
+    ``RunDirError`` with a one-line reason."""
+    try:
+        yield
+    except OSError as e:
+        reason = e.strerror or type(e).__name__
+        raise RunDirError(f"cannot write {path} ({reason}); choose another --out") from None
+
+
 def _claim(path: Path, resume: bool, force: bool, writer: bool, mismatch: Callable) -> bool:
     """Check (every process) and clear (the writer, on ``force``) a directory about to
     hold a run or sweep; ``mismatch()`` -> reason why a resume does not fit, or None.
     Returns whether an existing directory is resumed."""
+    if resume and force:
+        raise RunDirError("--resume continues a run and --force deletes it first: pass one of them")
     if path.exists() and not path.is_dir():
         raise RunDirError(f"{path} is a file, not a run directory; choose another --out")
     exists = any((path / f).exists() for f in ("config.json", "metrics.jsonl", SWEEP_FILE))
@@ -83,7 +98,8 @@ def _claim(path: Path, resume: bool, force: bool, writer: bool, mismatch: Callab
         raise RunDirError(f"{path}: nothing to resume (no config.json)")
     distributed.barrier("jaxogn-rundir-checked")
     if exists and force and not resume and writer:
-        shutil.rmtree(path)
+        with writing(path):
+            shutil.rmtree(path)
     return exists and resume
 
 
@@ -109,9 +125,10 @@ class RunDir:
         self.label = label
         resumed = _claim(self.path, resume, force, writer, self._mismatch)
         if writer:
-            (self.path / "eval").mkdir(parents=True, exist_ok=True)
-            if not resumed:
-                self._write_config()
+            with writing(self.path):
+                (self.path / "eval").mkdir(parents=True, exist_ok=True)
+                if not resumed:
+                    self._write_config()
         distributed.barrier("jaxogn-rundir-ready")
         self._checkpoints = None
 
@@ -142,10 +159,30 @@ class RunDir:
                 f.write(json.dumps(record) + "\n")
 
     def records(self) -> list[dict]:
+        """The lines of metrics.jsonl (none if it is missing); ``RunDirError`` naming
+        the first line that is not a JSON record (a truncated or edited file)."""
         path = self.path / "metrics.jsonl"
         if not path.exists():
             return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        out = []
+        for number, line in enumerate(path.read_text().splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+            except ValueError:
+                record = None
+            if not isinstance(record, dict) or "chunk" not in record:
+                raise RunDirError(
+                    f"{path}:{number} is not a metrics record (truncated or edited?); "
+                    "repair or delete that line, or start the run again with --force"
+                )
+            out.append(record)
+        return out
+
+    def trained_chunks(self) -> list[int]:
+        """The chunks metrics.jsonl records as trained (its 'chunk' lines)."""
+        return [r["chunk"] for r in self.records() if r.get("kind") == "chunk"]
 
     def truncate_after(self, chunk: int) -> None:
         """Drop metrics lines and evaluation files written after ``chunk`` (on resume)."""
@@ -201,7 +238,8 @@ class SweepDir:
         self._spec = json.loads(json.dumps(spec))  # as read back (tuples become lists)
         resumed = _claim(self.path, resume, force, writer, self._mismatch)
         if writer:
-            self.path.mkdir(parents=True, exist_ok=True)
+            with writing(self.path):
+                self.path.mkdir(parents=True, exist_ok=True)
             if not resumed:
                 (self.path / SWEEP_FILE).write_text(json.dumps(self._spec, indent=2) + "\n")
         distributed.barrier("jaxogn-sweepdir-ready")
@@ -244,19 +282,41 @@ def read_sweep(path: Path) -> dict:
     return {**spec, "config": TrainConfig.from_dict(spec["config"])}
 
 
-class Checkpoints:
-    """Orbax checkpoints of a ``TrainState`` (raw PRNG key data) by chunk, keeping the
-    last two. Saving is collective: every process of a multi-host job calls ``save``
-    and writes its own shards; orbax's primary host (process 0) writes the metadata."""
+def without_empty(tree):
+    """``tree`` with its zero-size arrays as None: orbax cannot save them (an env state
+    may hold some, e.g. Brax's)."""
+    return jax.tree.map(lambda x: None if x.size == 0 else x, tree)
 
-    def __init__(self, path):
+
+def with_empty(abstract, restored):
+    """``restored`` (a ``without_empty`` tree) with the zero-size arrays of
+    ``abstract`` (``jax.ShapeDtypeStruct`` or NumPy leaves) made again."""
+
+    def fill(want, got):
+        if want.size:
+            return got
+        if isinstance(want, jax.ShapeDtypeStruct):
+            return jnp.zeros(want.shape, want.dtype, device=want.sharding)
+        return np.zeros(want.shape, want.dtype)
+
+    return jax.tree.map(fill, abstract, restored)
+
+
+class Checkpoints:
+    """Orbax checkpoints of a ``TrainState`` (raw PRNG key data), or of any pytree, by
+    step (chunk), keeping the last ``keep``. Saving is collective: every process of a
+    multi-host job calls ``save`` and writes its own shards; orbax's primary host
+    (process 0) writes the metadata."""
+
+    def __init__(self, path, keep: int = 2):
         self.path = Path(path)
+        self.keep = keep
         self._manager = None
 
     @property
     def manager(self) -> ocp.CheckpointManager:
         if self._manager is None:
-            options = ocp.CheckpointManagerOptions(max_to_keep=2, create=True)
+            options = ocp.CheckpointManagerOptions(max_to_keep=self.keep, create=True)
             self._manager = ocp.CheckpointManager(
                 self.path.absolute(),
                 options=options,
@@ -266,24 +326,28 @@ class Checkpoints:
 
     def save(self, chunk: int, state) -> None:
         """Save the whole train state after ``chunk`` chunks (asynchronously)."""
-        self.manager.save(chunk, args=ocp.args.StandardSave(state))
+        self.manager.save(chunk, args=ocp.args.StandardSave(without_empty(state)))
 
     def latest(self) -> int | None:
         if not self.path.exists():
             return None
         return self.manager.latest_step()
 
-    def saved_runs(self, chunk: int) -> int:
-        """Length of the run axis (padding included) of the state saved at ``chunk``."""
+    def saved_runs(self, chunk: int, state: tuple[str, ...] = ()) -> int:
+        """Length of the run axis (padding included) of the state saved at ``chunk``
+        (under the keys ``state`` of the saved tree)."""
         with self._readable(chunk):
-            leaves = jax.tree.leaves(self.manager.item_metadata(chunk).tree["seeds"])
-            return leaves[0].shape[0]
+            tree = self.manager.item_metadata(chunk).tree
+            for key in state:
+                tree = tree[key]
+            return jax.tree.leaves(tree["seeds"])[0].shape[0]
 
     def restore(self, chunk: int, abstract):
         """The state saved at ``chunk`` with the shapes, dtypes and shardings of
         ``abstract`` (a pytree of ``jax.ShapeDtypeStruct``)."""
         with self._readable(chunk):
-            return self.manager.restore(chunk, args=ocp.args.StandardRestore(abstract))
+            args = ocp.args.StandardRestore(without_empty(abstract))
+            return with_empty(abstract, self.manager.restore(chunk, args=args))
 
     @contextlib.contextmanager
     def _readable(self, chunk: int):
@@ -298,8 +362,15 @@ class Checkpoints:
             reason = " ".join(str(e).split())[:160] or type(e).__name__
             raise RunDirError(
                 f"{self.path / str(chunk)}: checkpoint unreadable, truncated or incomplete "
-                f"({type(e).__name__}: {reason}); use another ({self._saved()}) or retrain"
+                f"({type(e).__name__}: {reason}); {self._others(chunk)}"
             ) from None
+
+    def _others(self, chunk: int) -> str:
+        """The fix for an unreadable checkpoint ``chunk``: the others, or retraining."""
+        others = [s for s in sorted(self.manager.all_steps()) if s != chunk]
+        if not others:
+            return "no other checkpoint is saved: retrain with --force"
+        return "use " + " or ".join(f"{self.path / str(s)}" for s in others) + ", or retrain"
 
     def _saved(self) -> str:
         steps = sorted(self.manager.all_steps())
