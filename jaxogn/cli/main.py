@@ -24,6 +24,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from jaxogn.cli.config_flags import add_config_file_flags, config_json, train_config
 from jaxogn.cli.export import add_export_parser
 from jaxogn.cli.flags import (
     EXIT_INTERRUPTED,
@@ -32,7 +33,6 @@ from jaxogn.cli.flags import (
     add_config_flags,
     add_devices_flag,
     add_task_flag,
-    config_from_args,
     positive_int,
 )
 from jaxogn.config import ConfigError
@@ -53,7 +53,10 @@ def cmd_train(args) -> int:
     from jaxogn.experiment import runner
     from jaxogn.training.sweep import parse_sweep
 
-    config = config_from_args(args, args.algo, args.repr, args.obs)
+    config = train_config(args, args.parser)
+    if args.print_config:
+        print(config_json(config))
+        return 0
     sweep = parse_sweep(args.sweep) if args.sweep else None
     out = Path(args.out) if args.out else default_run_dir(config, args.task)
     try:
@@ -175,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(Ctrl-C stops it resumably).",
     )
     add_config_flags(p)
+    add_config_file_flags(p)
     p.add_argument("--out", default=None, help="run directory (default: runs/<method>-<preset>)")
     p.add_argument(
         "--sweep",
@@ -183,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="train every value of lr, repr_lr, tau, repr_tau, repr_coef or gamma "
         "in one compiled program, a run directory per value (default: no sweep)",
     )
-    p.set_defaults(func=cmd_train)
+    p.set_defaults(func=cmd_train, parser=p)
 
     p = sub.add_parser(
         "eval",

@@ -1,0 +1,222 @@
+"""Configs from files and ``section.field=value`` overrides, layered over the presets.
+
+A config file holds ``TrainConfig`` fields at the top level and the ``agent`` and
+``repr`` sections as tables (TOML ``[agent]``, YAML mappings, JSON objects)::
+
+    preset = "smoke"
+    num_seeds = 3
+    task = { episode_time = 5.0 }
+    [agent]
+    algo = "sac"
+    hidden = [256, 256]
+
+A run's own ``config.json`` is one such file, so any run can be trained again.
+``resolve(layers)`` merges override layers in order (later wins) over the defaults
+of the method and preset that the layers name, checks every field name and type
+against the dataclasses (so fields added to them later work unnamed here), and
+validates the result. Every problem is a ``ConfigError`` with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import tomllib
+import types
+import typing
+from pathlib import Path
+
+from jaxogn.config import AgentConfig, ConfigError, ReprConfig, TrainConfig, make_config, validate
+
+#: The sub-config sections of ``TrainConfig``: field name -> dataclass.
+SECTIONS = {"agent": AgentConfig, "repr": ReprConfig}
+#: Keys a run's config.json records beside the config (``jaxogn.experiment.rundir``).
+RECORD_KEYS = ("method", "jaxogn_version", "sweep")
+#: The fields that pick the defaults the layers override: (section or None, field).
+IDENTITY = {"algo": ("agent", "algo"), "repr": ("repr", "kind"), "preset": (None, "preset")}
+DEFAULT_IDENTITY = {"algo": "td3", "repr": "amelpred-sto", "preset": "paper"}
+
+
+def load_file(path) -> dict:
+    """The override layer of a .toml, .yaml/.yml or .json config file (nested dict);
+    a run's record keys (``RECORD_KEYS``) are dropped."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"config file {path}: {e.strerror or e}") from None
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".toml":
+            data = tomllib.loads(text)
+        elif suffix in (".yaml", ".yml"):
+            data = _yaml().safe_load(text)
+        elif suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise ConfigError(f"config file {path}: use .toml, .yaml, .yml or .json")
+    except (tomllib.TOMLDecodeError, ValueError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(f"config file {path}: {' '.join(str(e).split())}") from None
+    except Exception as e:  # noqa: BLE001 - yaml.YAMLError without importing yaml here
+        raise ConfigError(f"config file {path}: {' '.join(str(e).split())}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path}: expected a table of config fields")
+    return {k: v for k, v in data.items() if k not in RECORD_KEYS}
+
+
+def _yaml():
+    try:
+        import yaml
+    except ModuleNotFoundError:
+        raise ConfigError(
+            "YAML config files need PyYAML: pip install 'jaxogn[yaml]' (or use TOML)"
+        ) from None
+    return yaml
+
+
+def parse_value(text: str):
+    """A ``--set`` value: a JSON literal (``1e-3``, ``true``, ``null``, ``[256, 256]``,
+    ``{"wind": {}}``), else a TOML literal (``{ wind = {} }``), else the text itself."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_set(items) -> dict:
+    """``["agent.gamma=0.98", "num_seeds=3"]`` -> the override layer
+    ``{"agent": {"gamma": 0.98}, "num_seeds": 3}``."""
+    layer: dict = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        keys = name.strip().split(".")
+        if not sep or not all(keys):
+            raise ConfigError(
+                f"--set {item!r}: expected section.field=value, e.g. agent.gamma=0.98"
+            )
+        node = layer
+        for key in keys[:-1]:
+            node = node.setdefault(key, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: {key} is set to a value and a table")
+        node[keys[-1]] = parse_value(text)
+    return layer
+
+
+def merge(base: dict, layer: dict) -> dict:
+    """``base`` with ``layer`` laid over it, tables merged key by key (a fresh dict)."""
+    out = copy.deepcopy(base)
+    for key, value in layer.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _identity(layers: list[dict]) -> dict:
+    """algo, repr and preset named by the last layer that names them."""
+    found = dict(DEFAULT_IDENTITY)
+    for layer in layers:
+        for name, (section, field) in IDENTITY.items():
+            table = layer.get(section, {}) if section else layer
+            if isinstance(table, dict) and field in table:
+                found[name] = table[field]
+    for name, value in found.items():
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} must be a string, got {value!r}")
+    return found
+
+
+def resolve(layers: list[dict]) -> TrainConfig:
+    """The validated ``TrainConfig`` of override ``layers`` (nested dicts, later wins)
+    over the defaults of the algorithm, representation and preset they name."""
+    identity = _identity(layers)
+    data = make_config(identity["algo"], identity["repr"], identity["preset"]).to_dict()
+    for layer in layers:
+        check_layer(layer)
+        data = merge(data, layer)
+    return validate(_build(TrainConfig, data, ""))
+
+
+def check_layer(layer: dict) -> None:
+    """Every key of ``layer`` names a field (of ``TrainConfig``, or of its section)."""
+    _check_names(TrainConfig, layer, "")
+
+
+def _check_names(cls, table: dict, prefix: str) -> None:
+    fields = {f.name for f in dataclasses.fields(cls)}
+    for key, value in table.items():
+        if key not in fields:
+            where = f"of {prefix.rstrip('.')} " if prefix else ""
+            known = ", ".join(sorted(fields))
+            raise ConfigError(f"unknown config field {prefix}{key}; fields {where}are: {known}")
+        if key in SECTIONS and cls is TrainConfig:
+            if not isinstance(value, dict):
+                raise ConfigError(f"{key} must be a table of fields, got {value!r}")
+            _check_names(SECTIONS[key], value, f"{key}.")
+
+
+def _build(cls, data: dict, prefix: str):
+    """``cls`` from a dict of all its fields, each checked against its type hint."""
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for f in dataclasses.fields(cls):
+        value = data[f.name]
+        if f.name in SECTIONS and cls is TrainConfig:
+            values[f.name] = _build(SECTIONS[f.name], value, f"{f.name}.")
+        else:
+            values[f.name] = _typed(f"{prefix}{f.name}", value, hints[f.name])
+    return cls(**values)
+
+
+def _typed(name: str, value, hint):
+    """``value`` as type ``hint`` (int as float, list as tuple), else ``ConfigError``."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (types.UnionType, typing.Union):
+        for option in args:
+            try:
+                return _typed(name, value, option)
+            except ConfigError:
+                continue
+        raise _wrong_type(name, value, hint)
+    if hint is type(None):
+        if value is None:
+            return None
+        raise _wrong_type(name, value, hint)
+    if origin is tuple:
+        try:
+            return tuple(_typed(name, v, args[0]) for v in value)
+        except (ConfigError, TypeError):
+            raise _wrong_type(name, value, hint) from None
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if hint is int and isinstance(value, bool):
+        raise _wrong_type(name, value, hint)
+    if not isinstance(value, origin or hint):
+        raise _wrong_type(name, value, hint)
+    return value
+
+
+def _wrong_type(name: str, value, hint) -> ConfigError:
+    return ConfigError(f"{name} must be {_type_name(hint)}, got {value!r}")
+
+
+def _type_name(hint) -> str:
+    """'a float', 'a list of int', 'a float or null' for a field's type hint."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (types.UnionType, typing.Union):
+        return " or ".join(_type_name(a) for a in args)
+    if hint is type(None):
+        return "null"
+    if origin is tuple:
+        return f"a list of {args[0].__name__}"
+    names = {bool: "true or false", dict: "a table", int: "an integer", float: "a number"}
+    return names.get(hint, f"a {getattr(hint, '__name__', hint)}")
