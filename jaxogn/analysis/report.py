@@ -40,6 +40,7 @@ def build_report(
     normaliser: str = "TD3",
     trajectory_method: str | None = None,
     trajectory_seed: int = 0,
+    labels: Sequence[str | None] | None = None,
 ) -> Path:
     """Write the report of ``run_dirs`` under ``out_dir``; returns the path of report.md.
 
@@ -55,10 +56,16 @@ def build_report(
         normaliser: method whose maximum mean return normalises the scores.
         trajectory_method: method of the trajectory figures (default: highest IQM).
         trajectory_seed: seed index whose trials are drawn.
+        labels: a name per run directory that replaces its method in the report (None
+            keeps the method), so two runs of one method compare side by side.
     """
     if not run_dirs:
         raise ReportError("no run directories given")
-    runs = sort_methods({r.method: r for r in unique_methods([load_run(p) for p in run_dirs])})
+    labels = [None] * len(run_dirs) if labels is None else list(labels)
+    if len(labels) != len(run_dirs):
+        raise ReportError(f"{len(labels)} labels for {len(run_dirs)} run directories")
+    loaded = [load_run(p, label) for p, label in zip(run_dirs, labels, strict=True)]
+    runs = sort_methods({r.method: r for r in unique_methods(loaded)})
     pairs = default_pairs(list(runs)) if pairs is None else [tuple(p) for p in pairs]
     sections.check_choices(runs, pairs, reps, trajectory_method, trajectory_seed)
     out_dir = Path(out_dir)

@@ -56,8 +56,9 @@ class Run:
         return _load_npz(self.files[checkpoint], None)
 
 
-def load_run(path: Path) -> Run:
-    """Load and check one run directory (raises ``ReportError`` with a one-line reason)."""
+def load_run(path: Path, label: str | None = None) -> Run:
+    """Load and check one run directory (raises ``ReportError`` with a one-line reason);
+    ``label`` names it in the report instead of its method (two runs of one method)."""
     path = Path(path)
     if not path.is_dir():
         raise ReportError(f"run directory {path} does not exist")
@@ -100,7 +101,7 @@ def load_run(path: Path) -> Run:
         raise ReportError(f"{path / 'cost.json'} must hold {', '.join(COST_KEYS)}")
     return Run(
         path=path,
-        method=config["method"],
+        method=label or config["method"],
         config=config,
         steps=np.asarray(steps)[order],
         files=tuple(files[i] for i in order),
@@ -200,6 +201,9 @@ def unique_methods(runs: list[Run]) -> list[Run]:
     seen = {}
     for r in runs:
         if r.method in seen:
-            raise ReportError(f"runs {seen[r.method]} and {r.path} are both {r.method!r}")
+            raise ReportError(
+                f"runs {seen[r.method]} and {r.path} are both {r.method!r}; "
+                "label them to compare them: jaxogn report A=RUN_DIR B=RUN_DIR"
+            )
         seen[r.method] = r.path
     return runs

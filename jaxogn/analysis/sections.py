@@ -351,9 +351,10 @@ def runs_table(runs: dict[str, Run]) -> str:
     rows = []
     for m, r in runs.items():
         cfg = r.config
+        recorded = cfg.get("method", m)
         rows.append(
             [
-                m,
+                m if recorded == m else f"{m} ({recorded})",
                 f"`{r.path}`",
                 r.mean_returns.shape[0],
                 f"{int(r.steps[-1]):,}",

@@ -5,7 +5,7 @@
     jaxogn eval RUN_DIR_OR_CHECKPOINT [--task wind]
     jaxogn export RUN_DIR_OR_CHECKPOINT --format onnx|npz --out FILE
     jaxogn grid --preset paper [--task paper]
-    jaxogn report RUN_DIRS... --out DIR
+    jaxogn report [LABEL=]RUN_DIR... --out DIR
     jaxogn cost
     jaxogn bench [--quick]
     jaxogn render EVAL_NPZ --out flight.gif

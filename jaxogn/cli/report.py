@@ -1,4 +1,8 @@
-"""``jaxogn report RUN_DIRS... --out DIR``: statistics, figures and report.md."""
+"""``jaxogn report [LABEL=]RUN_DIR... --out DIR``: statistics, figures and report.md.
+
+A ``LABEL=`` names a run in the report instead of its method, so two runs of one
+method (two seed sets, two commits, two protocols) compare side by side.
+"""
 
 from __future__ import annotations
 
@@ -34,10 +38,26 @@ def _point(text: str) -> tuple[float, float, float]:
     return x, y, z
 
 
+def _run(text: str) -> tuple[str | None, Path]:
+    """``RUN_DIR`` -> (None, path); ``LABEL=RUN_DIR`` -> (label, path), unless the whole
+    text names an existing directory."""
+    label, sep, path = text.partition("=")
+    if not sep or Path(text).is_dir():
+        return None, Path(text)
+    if not label or not path:
+        raise argparse.ArgumentTypeError(f"a labelled run is LABEL=RUN_DIR, got {text!r}")
+    return label, Path(path)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxogn report", description=DESCRIPTION)
     parser.add_argument(
-        "run_dirs", nargs="+", type=Path, metavar="RUN_DIR", help="run directories to compare"
+        "run_dirs",
+        nargs="+",
+        type=_run,
+        metavar="[LABEL=]RUN_DIR",
+        help="run directories to compare, each optionally named LABEL= in the report "
+        "instead of its method (two runs of one method need labels)",
     )
     parser.add_argument(
         "--out", type=Path, default=Path("report"), help="output directory (default report)"
@@ -78,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         path = build_report(
-            args.run_dirs,
+            [path for _, path in args.run_dirs],
             args.out,
             pairs=args.pair,
             targets=args.target,
@@ -87,6 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             normaliser=args.normaliser,
             trajectory_method=args.method,
             trajectory_seed=args.trajectory_seed,
+            labels=[label for label, _ in args.run_dirs],
         )
     except (ValueError, OSError) as e:
         print(f"jaxogn report: error: {' '.join(str(e).split())}", file=sys.stderr)
