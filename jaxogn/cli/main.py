@@ -59,6 +59,7 @@ def cmd_train(args) -> int:
         return 0
     sweep = parse_sweep(args.sweep) if args.sweep else None
     out = Path(args.out) if args.out else default_run_dir(config, args.task)
+    tracking = _tracking(args.log, out, config)
     try:
         _, records = runner.run(
             config,
@@ -69,13 +70,17 @@ def cmd_train(args) -> int:
             progress=not args.no_progress,
             devices=args.devices,
             sweep=sweep,
+            on_record=tracking,
         )
     except runner.Interrupted as e:
+        tracking.close()
         print(interrupted_line(e, out, config.chunk_steps, args.argv), file=sys.stderr)
         sys.stdout.flush()
         sys.stderr.flush()
         # The block, evaluation or compilation in flight is abandoned, not awaited.
         os._exit(EXIT_INTERRUPTED)
+    finally:
+        tracking.close()
     evals = [r for r in records if r["kind"] == "eval"]
     if evals and sweep is None:
         from jaxogn.training.environments import evaluation_class
@@ -83,6 +88,17 @@ def cmd_train(args) -> int:
         print(format_eval(config.method, evals[-1], evaluation_class(config).headline))
     print(f"run directory: {out}")
     return 0
+
+
+def _tracking(log: str, out: Path, config):
+    """The ``--log`` writers of a run into ``out`` (``UsageError`` for a bad value)."""
+    from jaxogn.experiment.tracking import Tracking, TrackingError, parse_log
+
+    try:
+        writers = parse_log(log)
+    except TrackingError as e:
+        raise UsageError(str(e)) from None
+    return Tracking(out, writers, config.to_dict(), config.chunk_steps)
 
 
 def resume_command(argv: list[str], out: Path) -> str:
@@ -186,6 +202,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=V1,V2,...[;NAME=...]",
         help="train every value of lr, repr_lr, tau, repr_tau, repr_coef or gamma "
         "in one compiled program, a run directory per value (default: no sweep)",
+    )
+    p.add_argument(
+        "--log",
+        default="jsonl",
+        metavar="jsonl,csv,tensorboard,wandb",
+        help="where the metrics go besides metrics.jsonl (always written): csv "
+        "(scalars.csv), tensorboard (event files in tensorboard/), wandb (a W&B run; "
+        "WANDB_MODE=offline keeps it local) (default %(default)s)",
     )
     p.set_defaults(func=cmd_train, parser=p)
 
