@@ -18,12 +18,29 @@ room may import):
 - ``jaxogn.export``: policies for deployment.
 - ``jaxogn.methods``, ``jaxogn.config``: names and configuration.
 
+The top level holds the Python API, loaded on first use: ``jaxogn.make`` (the env in
+gymnax's interface, ``jaxogn.envs.gymnax_style``).
+
 Importing the package registers the gymnasium ids ``jaxogn/OGN-v0`` and
 ``jaxogn/OGN-TC-v0`` (``jaxogn.envs.registration``).
 """
 
+import importlib
+
 from jaxogn.envs.registration import register as _register_gymnasium_ids
 
 __version__ = "0.2.0"
+
+#: Top-level names -> the module that defines them (imported on first use, so that
+#: ``import jaxogn`` stays light).
+_API = {"make": "jaxogn.envs.gymnax_style"}
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name: str):
+    if name in _API:
+        return getattr(importlib.import_module(_API[name]), name)
+    raise AttributeError(f"module 'jaxogn' has no attribute {name!r}")
+
 
 _register_gymnasium_ids()
