@@ -19,7 +19,9 @@ room may import):
 - ``jaxogn.methods``, ``jaxogn.config``: names and configuration.
 
 The top level holds the Python API, loaded on first use: ``jaxogn.make`` (the env in
-gymnax's interface, ``jaxogn.envs.gymnax_style``).
+gymnax's interface, ``jaxogn.envs.gymnax_style``), ``jaxogn.train`` (train a config
+into a run directory, get its evaluation summaries: ``jaxogn.api``) and
+``jaxogn.Policy`` (one seed of a run as a policy: ``jaxogn.policy``).
 
 Importing the package registers the gymnasium ids ``jaxogn/OGN-v0`` and
 ``jaxogn/OGN-TC-v0`` (``jaxogn.envs.registration``).
@@ -33,7 +35,13 @@ __version__ = "0.2.0"
 
 #: Top-level names -> the module that defines them (imported on first use, so that
 #: ``import jaxogn`` stays light).
-_API = {"make": "jaxogn.envs.gymnax_style"}
+_API = {
+    "make": "jaxogn.envs.gymnax_style",
+    "train": "jaxogn.api",
+    "TrainResult": "jaxogn.api",
+    "EvalSummary": "jaxogn.api",
+    "Policy": "jaxogn.policy",
+}
 __all__ = ["__version__", *_API]
 
 

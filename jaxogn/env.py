@@ -277,12 +277,16 @@ def observation(params: EnvParams, state: EnvState, key=None) -> jnp.ndarray:
     return obs
 
 
-def reset_to_target(params: EnvParams, target_index, key=None) -> tuple[jnp.ndarray, EnvState]:
-    """Start an episode with target ``params.task.targets[target_index]``.
+def reset_to_target(key, target_index, params: EnvParams | None = None):
+    """Start an episode with target ``params.task.targets[target_index]``: (obs, state).
 
-    ``key`` draws the task variants' episode (obstacles, wind, ...); it may be ``None``
-    for the paper task, which draws nothing.
+    Key first, as ``reset`` and ``step`` (gymnax's order). ``key`` draws the task
+    variants' episode (obstacles, wind, ...); it may be ``None`` for the paper task,
+    which draws nothing. The former order ``reset_to_target(params, target_index,
+    key=None)`` is still accepted (told apart by the ``EnvParams`` in front).
     """
+    if isinstance(key, EnvParams):
+        key, params = params, key
     task = params.task
     if key is None and any(getattr(task, f) is not None for f in variants.VARIANT_FIELDS):
         raise ValueError("reset_to_target needs a key when a task variant is on")
@@ -310,7 +314,7 @@ def reset_to_target(params: EnvParams, target_index, key=None) -> tuple[jnp.ndar
 def reset(key, params: EnvParams) -> tuple[jnp.ndarray, EnvState]:
     """Start an episode with a target drawn uniformly from ``params.task.targets``."""
     n = jnp.asarray(params.task.targets).shape[0]
-    return reset_to_target(params, jax.random.randint(key, (), 0, n), jax.random.fold_in(key, 1))
+    return reset_to_target(jax.random.fold_in(key, 1), jax.random.randint(key, (), 0, n), params)
 
 
 def draw_periods(key, params: EnvParams):

@@ -17,13 +17,21 @@ from jaxogn.task.reward import wrap_pi
 from jaxogn.task.sensors import safe_norm
 
 
-def expert_action(params: EnvParams, state: EnvState, gain=1.5, yaw_gain=2.0) -> jnp.ndarray:
+def expert_action(
+    key, state: EnvState, params: EnvParams | None = None, *, gain=1.5, yaw_gain=2.0
+) -> jnp.ndarray:
     """Normalised continuous action (4,) in [-1, 1].
+
+    Key first, as a policy beside ``jaxogn.env.step`` (gymnax's order); the expert is
+    deterministic and ignores it (``None`` will do). The former order
+    ``expert_action(params, state)`` is still accepted.
 
     Args:
         gain: velocity per metre of position error, 1/s.
         yaw_gain: yaw rate per radian of bearing error, 1/s.
     """
+    if isinstance(key, EnvParams):
+        params = key
     task = params.task
     pos, target = state.sim.body.pos, state.target
     yaw = quat_to_euler(state.sim.body.quat)[2]
