@@ -12,7 +12,8 @@ body rates), builds the observation the policy was trained on from it and the ta
 position (``jaxogn.task.sensors.observe``: the target sensors are virtual, computed
 from the pose, as in the paper's real-world runs), runs the policy, and holds its
 command for the policy's period (``hold`` control periods of 32 ms, the middle of the
-trained reaction time) by sending a body-velocity setpoint every control period:
+trained reaction time) by sending a body-velocity setpoint every control period
+(with the env's guard that stops it flying further out of the arena):
 cflib's hover setpoint (body vx, vy; yaw rate; a height setpoint that integrates the
 commanded vz, as the firmware's hover mode does). The flight ends when the UAV is in
 the goal ring facing the target (the env's success test) or after ``--max-time``, and
@@ -44,7 +45,7 @@ from jaxogn import env as ogn
 from jaxogn.envs.expert import expert_action
 from jaxogn.export_numpy_loader import load_policy
 from jaxogn.sim.dynamics import RigidBody, euler_to_quat
-from jaxogn.task.params import DISCRETE_ACTIONS, make_task
+from jaxogn.task.params import DISCRETE_ACTIONS, constrain_command, make_task
 from jaxogn.task.reward import reward_terms
 from jaxogn.task.sensors import observe
 
@@ -102,7 +103,8 @@ class Controller:
             obs = np.asarray(_observe(self.task, estimate.body(), target, self.observation))
             action = self.act(obs)
         unit = DISCRETE_ACTIONS[int(action)] if self.discrete else np.clip(action, -1.0, 1.0)
-        return np.asarray(unit, np.float32) * np.asarray(self.task.action_scale, np.float32)
+        command = np.asarray(unit, np.float32) * np.asarray(self.task.action_scale, np.float32)
+        return np.asarray(_guard(self.task, command, estimate.pos, estimate.rpy[2]))
 
 
 @jax.jit
@@ -113,6 +115,9 @@ def _expert(task, body: RigidBody, target):
 
 
 _observe = jax.jit(observe, static_argnums=3)
+#: The env's area guard: velocity components that would carry the UAV further out of
+#: the flight area are zeroed (the simulator applies it too; the firmware does not).
+_guard = jax.jit(constrain_command)
 
 
 def load_controller(policy: str, target) -> Controller:
