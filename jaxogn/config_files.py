@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import re
 import tomllib
 import types
 import typing
@@ -51,7 +52,7 @@ def load_file(path) -> dict:
         if suffix == ".toml":
             data = tomllib.loads(text)
         elif suffix in (".yaml", ".yml"):
-            data = _yaml().safe_load(text)
+            data = _yaml_load(text)
         elif suffix == ".json":
             data = json.loads(text)
         else:
@@ -67,14 +68,27 @@ def load_file(path) -> dict:
     return {k: v for k, v in data.items() if k not in RECORD_KEYS}
 
 
-def _yaml():
+#: YAML 1.2 floats: PyYAML (YAML 1.1) reads ``1e-3`` (no dot) as a string.
+_YAML_FLOAT = re.compile(
+    r"^[-+]?(?:[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[0-9][0-9_]*[eE][-+]?[0-9]+"
+    r"|\.[0-9_]+(?:[eE][-+]?[0-9]+)?|\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+)
+
+
+def _yaml_load(text: str):
+    """``text`` parsed by PyYAML's safe loader, with YAML 1.2 floats."""
     try:
         import yaml
     except ModuleNotFoundError:
         raise ConfigError(
             "YAML config files need PyYAML: pip install 'jaxogn[yaml]' (or use TOML)"
         ) from None
-    return yaml
+
+    class Loader(yaml.SafeLoader):
+        """SafeLoader that also reads exponent-only numbers as floats."""
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML_FLOAT, list("-+0123456789."))
+    return yaml.load(text, Loader=Loader)
 
 
 def parse_value(text: str):

@@ -176,3 +176,33 @@ def test_file_and_set_round_trip_into_the_runs_config_json(capsys, tmp_path, tom
     again = _printed(capsys, ["--config", str(out / "config.json")])
     recorded = {k: v for k, v in saved.items() if k not in ("method", "jaxogn_version")}
     assert again == recorded
+
+
+def _every_field():
+    """(dotted name, value) of every field of the default config, sections included."""
+    from jaxogn.config import make_config
+
+    config = make_config().to_dict()
+    for name, value in config.items():
+        if isinstance(value, dict) and name != "task":
+            yield from ((f"{name}.{k}", v) for k, v in value.items())
+        else:
+            yield name, value
+
+
+def test_set_reaches_every_field_of_the_config():
+    """Each field set to its own value (as JSON) resolves to the same config, so no
+    field is out of --set's reach."""
+    from jaxogn.config import make_config
+    from jaxogn.config_files import parse_set, resolve
+
+    fields = list(_every_field())
+    assert len(fields) > 40
+    items = [f"{name}={json.dumps(value)}" for name, value in fields]
+    assert resolve([parse_set(items)]) == make_config()
+
+
+def test_yaml_reads_exponent_floats(capsys, tmp_path):
+    (tmp_path / "lr.yaml").write_text("preset: smoke\nagent:\n  lr: 1e-3\nrepr:\n  lr: 5E-4\n")
+    config = _printed(capsys, ["--config", str(tmp_path / "lr.yaml")])
+    assert config["agent"]["lr"] == 0.001 and config["repr"]["lr"] == 0.0005

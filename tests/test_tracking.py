@@ -212,3 +212,34 @@ def test_wandb_offline_run_holds_the_scalars_and_config(tracked_run):
     assert_contains(found, expected(tracked_run))
     saved = json.loads((tracked_run / "config.json").read_text())
     assert config["agent"] == saved["agent"] and config["total_steps"] == 200
+
+
+def _csv_rows(path: Path) -> list[tuple[int, str, float]]:
+    with open(path, newline="") as f:
+        return [(int(r["step"]), r["tag"], float(r["value"])) for r in csv.DictReader(f)]
+
+
+def test_sweep_points_go_to_their_own_directories_and_resume_rewinds(tmp_path):
+    def records(label, start_chunk, chunks):
+        yield {"kind": "compile", "chunk": start_chunk, "sweep": label, "seconds": 1.0}
+        for c in chunks:
+            yield {"kind": "chunk", "chunk": c, "step": 100 * c, "sweep": label, "q": [c, c]}
+
+    first = tracking.Tracking(tmp_path, ("csv",), {}, chunk_steps=100)
+    for label in ("lr=0.1", "lr=0.2"):
+        for record in records(label, 0, (1, 2)):
+            first(record)
+    first.close()
+    rows = _csv_rows(tmp_path / "lr=0.2" / "scalars.csv")
+    assert [(s, t) for s, t, _ in rows if t == "train/q/mean"] == [
+        (100, "train/q/mean"),
+        (200, "train/q/mean"),
+    ]
+    resumed = tracking.Tracking(tmp_path, ("csv",), {}, chunk_steps=100)
+    for record in records("lr=0.1", 1, (2,)):  # resumed from chunk 1's checkpoint
+        resumed(record | {"q": [7.0, 7.0]} if record["kind"] == "chunk" else record)
+    resumed.close()
+    means = [
+        (s, v) for s, t, v in _csv_rows(tmp_path / "lr=0.1" / "scalars.csv") if t == "train/q/mean"
+    ]
+    assert means == [(100, 1.0), (200, 7.0)]

@@ -108,6 +108,7 @@ class CsvWriter:
 
     def __init__(self, run_dir: Path, config: dict, resume_step: int | None):
         self.path = Path(run_dir) / "scalars.csv"
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         rows = self._rows_until(resume_step) if resume_step is not None else []
         with open(self.path, "w", newline="") as f:
             csv.writer(f).writerows([self.HEADER, *rows])
