@@ -28,8 +28,16 @@ Importing the package registers the gymnasium ids ``jaxogn/OGN-v0`` and
 """
 
 import importlib
+from typing import TYPE_CHECKING
 
 from jaxogn.envs.registration import register as _register_gymnasium_ids
+
+if TYPE_CHECKING:  # what type checkers see of the names loaded on first use
+    from jaxogn.api import EvalSummary as EvalSummary
+    from jaxogn.api import TrainResult as TrainResult
+    from jaxogn.api import train as train
+    from jaxogn.envs.gymnax_style import make as make
+    from jaxogn.policy import Policy as Policy
 
 __version__ = "0.2.0"
 
