@@ -5,6 +5,7 @@ TensorBoard TFRecord file and a W&B offline run file parsed here, not by the wri
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import os
 import struct
@@ -19,6 +20,8 @@ from jaxogn.cli import main as cli
 from jaxogn.experiment import tracking
 
 ROOT = Path(__file__).resolve().parent.parent
+#: The test extra installs wandb; without it only its part is skipped.
+HAVE_WANDB = importlib.util.find_spec("wandb") is not None
 
 TINY_TOML = """
 preset = "smoke"
@@ -104,9 +107,10 @@ def tracked_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("tracked")
     (root / "tiny.toml").write_text(TINY_TOML)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "WANDB_MODE": "offline", "WANDB_SILENT": "true"}
-    argv = ["train", "--config", "tiny.toml", "--out", "run", "--no-progress"]
+    writers = "jsonl,csv,tensorboard" + (",wandb" if HAVE_WANDB else "")
+    argv = ["train", "--config", "tiny.toml", "--out", "run", "--no-progress", "--log", writers]
     done = subprocess.run(
-        [sys.executable, "-m", "jaxogn.cli.main", *argv, "--log", "jsonl,csv,tensorboard,wandb"],
+        [sys.executable, "-m", "jaxogn.cli.main", *argv],
         cwd=root,
         env=env,
         capture_output=True,
@@ -195,6 +199,7 @@ def read_wandb_records(path: Path) -> list[bytes]:
     return out
 
 
+@pytest.mark.skipif(not HAVE_WANDB, reason="wandb is not installed (pip install '.[test]')")
 def test_wandb_offline_run_holds_the_scalars_and_config(tracked_run):
     from wandb.proto.wandb_internal_pb2 import Record
 
