@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import inspect
 import json
 import re
 import tomllib
@@ -34,9 +35,20 @@ from jaxogn.config import AgentConfig, ConfigError, ReprConfig, TrainConfig, mak
 SECTIONS = {"agent": AgentConfig, "repr": ReprConfig}
 #: Keys a run's config.json records beside the config (``jaxogn.experiment.rundir``).
 RECORD_KEYS = ("method", "jaxogn_version", "sweep")
-#: The fields that pick the defaults the layers override: (section or None, field).
-IDENTITY = {"algo": ("agent", "algo"), "repr": ("repr", "kind"), "preset": (None, "preset")}
-DEFAULT_IDENTITY = {"algo": "td3", "repr": "amelpred-sto", "preset": "paper"}
+#: ``make_config`` arguments that name a field of a section, not of ``TrainConfig``.
+_SECTION_ARGUMENTS = {"algo": ("agent", "algo"), "repr": ("repr", "kind")}
+
+
+def identity_fields() -> dict[str, tuple[tuple[str | None, str], object]]:
+    """The arguments of ``make_config`` that pick the defaults the layers override
+    (algo, repr, preset, and any added later): name -> ((section or None, field),
+    default)."""
+    out = {}
+    for name, p in inspect.signature(make_config).parameters.items():
+        if p.kind is p.VAR_KEYWORD or name in ("agent", "representation"):
+            continue
+        out[name] = (_SECTION_ARGUMENTS.get(name, (None, name)), p.default)
+    return out
 
 
 def load_file(path) -> dict:
@@ -136,24 +148,26 @@ def merge(base: dict, layer: dict) -> dict:
 
 
 def _identity(layers: list[dict]) -> dict:
-    """algo, repr and preset named by the last layer that names them."""
-    found = dict(DEFAULT_IDENTITY)
+    """``make_config``'s default-picking arguments, each as named by the last layer
+    that names it."""
+    fields = identity_fields()
+    found = {name: default for name, (_, default) in fields.items()}
     for layer in layers:
-        for name, (section, field) in IDENTITY.items():
+        for name, ((section, field), default) in fields.items():
             table = layer.get(section, {}) if section else layer
             if isinstance(table, dict) and field in table:
                 found[name] = table[field]
-    for name, value in found.items():
-        if not isinstance(value, str):
-            raise ConfigError(f"{name} must be a string, got {value!r}")
+                if not isinstance(found[name], type(default)):
+                    raise ConfigError(
+                        f"{name} must be {_type_name(type(default))}, got {found[name]!r}"
+                    )
     return found
 
 
 def resolve(layers: list[dict]) -> TrainConfig:
     """The validated ``TrainConfig`` of override ``layers`` (nested dicts, later wins)
-    over the defaults of the algorithm, representation and preset they name."""
-    identity = _identity(layers)
-    data = make_config(identity["algo"], identity["repr"], identity["preset"]).to_dict()
+    over the defaults of the algorithm, representation, preset (...) they name."""
+    data = make_config(**_identity(layers)).to_dict()
     for layer in layers:
         check_layer(layer)
         data = merge(data, layer)
