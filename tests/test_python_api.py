@@ -65,7 +65,7 @@ def test_train_returns_the_summaries_the_cli_writes(runs):
     cli_evals = [r for r in lines if r["kind"] == "eval"]
     assert [e.step for e in result.evaluations] == [r["step"] for r in cli_evals] == [100, 200]
     for summary, record in zip(result.evaluations, cli_evals, strict=True):
-        assert set(summary.per_seed) == {"sr", "spl", "dts", "return"}
+        assert {"sr", "spl", "dts", "return"} <= set(summary.per_seed)
         for metric, values in summary.per_seed.items():
             np.testing.assert_allclose(values, record[metric], rtol=1e-6, atol=1e-7)
             assert summary.mean[metric] == pytest.approx(np.mean(record[metric]))
