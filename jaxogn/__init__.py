@@ -18,12 +18,45 @@ room may import):
 - ``jaxogn.export``: policies for deployment.
 - ``jaxogn.methods``, ``jaxogn.config``: names and configuration.
 
+The top level holds the Python API, loaded on first use: ``jaxogn.make`` (the env in
+gymnax's interface, ``jaxogn.envs.gymnax_style``), ``jaxogn.train`` (train a config
+into a run directory, get its evaluation summaries: ``jaxogn.api``) and
+``jaxogn.Policy`` (one seed of a run as a policy: ``jaxogn.policy``).
+
 Importing the package registers the gymnasium ids ``jaxogn/OGN-v0`` and
 ``jaxogn/OGN-TC-v0`` (``jaxogn.envs.registration``).
 """
 
+import importlib
+from typing import TYPE_CHECKING
+
 from jaxogn.envs.registration import register as _register_gymnasium_ids
 
+if TYPE_CHECKING:  # what type checkers see of the names loaded on first use
+    from jaxogn.api import EvalSummary as EvalSummary
+    from jaxogn.api import TrainResult as TrainResult
+    from jaxogn.api import train as train
+    from jaxogn.envs.gymnax_style import make as make
+    from jaxogn.policy import Policy as Policy
+
 __version__ = "0.2.0"
+
+#: Top-level names -> the module that defines them (imported on first use, so that
+#: ``import jaxogn`` stays light).
+_API = {
+    "make": "jaxogn.envs.gymnax_style",
+    "train": "jaxogn.api",
+    "TrainResult": "jaxogn.api",
+    "EvalSummary": "jaxogn.api",
+    "Policy": "jaxogn.policy",
+}
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name: str):
+    if name in _API:
+        return getattr(importlib.import_module(_API[name]), name)
+    raise AttributeError(f"module 'jaxogn' has no attribute {name!r}")
+
 
 _register_gymnasium_ids()

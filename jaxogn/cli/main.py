@@ -5,7 +5,7 @@
     jaxogn eval RUN_DIR_OR_CHECKPOINT [--task wind]
     jaxogn export RUN_DIR_OR_CHECKPOINT --format onnx|npz --out FILE
     jaxogn grid --preset paper [--task paper]
-    jaxogn report RUN_DIRS... --out DIR
+    jaxogn report [LABEL=]RUN_DIR... --out DIR
     jaxogn cost
     jaxogn bench [--quick]
     jaxogn render EVAL_NPZ --out flight.gif
@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from jaxogn.cli import compile_cache
+from jaxogn.cli.config_flags import add_config_file_flags, config_json, train_config
 from jaxogn.cli.export import add_export_parser
 from jaxogn.cli.flags import (
     EXIT_INTERRUPTED,
@@ -34,7 +35,6 @@ from jaxogn.cli.flags import (
     add_config_flags,
     add_devices_flag,
     add_task_flag,
-    config_from_args,
     positive_int,
 )
 from jaxogn.config import ConfigError
@@ -55,9 +55,13 @@ def cmd_train(args) -> int:
     from jaxogn.experiment import runner
     from jaxogn.training.sweep import parse_sweep
 
-    config = config_from_args(args, args.algo, args.repr, args.obs)
+    config = train_config(args, args.parser)
+    if args.print_config:
+        print(config_json(config))
+        return 0
     sweep = parse_sweep(args.sweep) if args.sweep else None
     out = Path(args.out) if args.out else default_run_dir(config, args.task)
+    tracking = _tracking(args.log, out, config)
     try:
         _, records = runner.run(
             config,
@@ -69,13 +73,17 @@ def cmd_train(args) -> int:
             progress=not args.no_progress,
             devices=args.devices,
             sweep=sweep,
+            on_record=tracking,
         )
     except runner.Interrupted as e:
+        tracking.close()
         print(interrupted_line(e, out, config.chunk_steps, args.argv), file=sys.stderr)
         sys.stdout.flush()
         sys.stderr.flush()
         # The block, evaluation or compilation in flight is abandoned, not awaited.
         os._exit(EXIT_INTERRUPTED)
+    finally:
+        tracking.close()
     evals = [r for r in records if r["kind"] == "eval"]
     if evals and sweep is None:
         from jaxogn.training.environments import evaluation_class
@@ -83,6 +91,17 @@ def cmd_train(args) -> int:
         print(format_eval(config.method, evals[-1], evaluation_class(config).headline))
     print(f"run directory: {out}")
     return 0
+
+
+def _tracking(log: str, out: Path, config):
+    """The ``--log`` writers of a run into ``out`` (``UsageError`` for a bad value)."""
+    from jaxogn.experiment.tracking import Tracking, TrackingError, parse_log
+
+    try:
+        writers = parse_log(log)
+    except TrackingError as e:
+        raise UsageError(str(e)) from None
+    return Tracking(out, writers, config.to_dict(), config.chunk_steps)
 
 
 def resume_command(argv: list[str], out: Path) -> str:
@@ -204,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(Ctrl-C stops it resumably).",
     )
     add_config_flags(p)
+    add_config_file_flags(p)
     p.add_argument("--out", default=None, help="run directory (default: runs/<method>-<preset>)")
     p.add_argument(
         "--sweep",
@@ -212,7 +232,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="train every value of lr, repr_lr, tau, repr_tau, repr_coef or gamma "
         "in one compiled program, a run directory per value (default: no sweep)",
     )
-    p.set_defaults(func=cmd_train)
+    p.add_argument(
+        "--log",
+        default="jsonl",
+        metavar="jsonl,csv,tensorboard,wandb",
+        help="where the metrics go besides metrics.jsonl (always written): csv "
+        "(scalars.csv), tensorboard (event files in tensorboard/), wandb (a W&B run; "
+        "WANDB_MODE=offline keeps it local) (default %(default)s)",
+    )
+    p.set_defaults(func=cmd_train, parser=p)
 
     p = sub.add_parser(
         "eval",
