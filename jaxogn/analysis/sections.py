@@ -370,6 +370,7 @@ def runs_table(runs: dict[str, Run]) -> str:
                 thousands(r.steps[-1]),
                 ", ".join(thousands(s) for s in r.steps),
                 cfg.get("preset", "?"),
+                cfg.get("protocol", "paper"),
                 cfg.get("backend", "?"),
             ]
         )
@@ -380,6 +381,7 @@ def runs_table(runs: dict[str, Run]) -> str:
         "last step",
         "checkpoints (env steps per seed)",
         "preset",
+        "protocol",
         "backend",
     ]
     return markdown_table(header, rows)
