@@ -107,11 +107,20 @@ def table(arms: list[Arm], base: Arm) -> tuple[list[str], list[list[str]]]:
         ]
         losses = arm.last_chunk["losses"]
         row += [f"{np.mean(losses[k]):.3g}" if k in losses else "-" for k, _ in DIAGNOSTICS]
-        grads = ("grad_norm_encoder_repr", "grad_norm_encoder_critic")
-        ratio = np.mean(losses[grads[0]]) / np.mean(losses[grads[1]]) if grads[0] in losses else 0
-        row.append(f"{ratio:.0f}x" if ratio else "-")
+        row.append(_grad_ratio(losses))
         rows.append(row)
     return header, rows
+
+
+def _grad_ratio(losses: dict) -> str:
+    """'40x': the encoder's gradient norm from the representation loss over the one from
+    the critic loss (seed means); '-' without an encoder, 'critic stopped' at 0."""
+    if "grad_norm_encoder_repr" not in losses:
+        return "-"
+    critic = float(np.mean(losses["grad_norm_encoder_critic"]))
+    if critic == 0:
+        return "critic stopped"
+    return f"{float(np.mean(losses['grad_norm_encoder_repr'])) / critic:.0f}x"
 
 
 def main(argv=None) -> int:
