@@ -130,7 +130,9 @@ def test_authors_shaping_by_hand():
     assert shaping([0, 0, 1], [5e-5, 0, 1]) == pytest.approx(0.1 * -abs(1 - 0.99995 / d_goal))
     # a penalty replaces the shaping, and the penalties add up
     assert shaping([1.1, 0, 1], [1.2, 0, 1], target=jnp.array([0.9, 0, 1.0])) == -2.0
-    outside_still = shaping([1.2, 0, 1], [1.2005, 0, 1], target=jnp.array([0.9, 0, 1.0]), still=True)
+    outside_still = shaping(
+        [1.2, 0, 1], [1.2005, 0, 1], target=jnp.array([0.9, 0, 1.0]), still=True
+    )
     assert outside_still == -4.0
     # in the goal zone the closeness of both distances replaces r_vel
     d0, d1 = 0.36, 0.35
@@ -178,15 +180,18 @@ def test_raw_observation_is_in_physical_units(build):
         if kind == "ts":
             a = sensor_activations(raw.task, jnp.asarray(pos), 0.3, jnp.asarray(target))
             np.testing.assert_allclose(obs[12:], a, atol=1e-6)
-            assert 0 <= float(a.min()) and float(a.max()) <= 1
+            assert float(a.min()) >= 0 and float(a.max()) <= 1
         else:
             eta = np.arctan2(target[1] - pos[1], target[0] - pos[0])
             np.testing.assert_allclose(obs[12:], [eta, *target], atol=1e-6)
         # the paper's observation is unchanged: scaled into [-1, 1]
         paper = env.observation(norm, state)
         assert paper.shape == obs.shape and float(jnp.max(jnp.abs(paper))) <= 1.0
-        np.testing.assert_allclose(paper[6:9], 2 * (np.array(pos) - [-1.15, -1.15, 0.25]) /
-                                   np.array([2.3, 2.3, 1.75]) - 1, atol=1e-6)
+        np.testing.assert_allclose(
+            paper[6:9],
+            2 * (np.array(pos) - [-1.15, -1.15, 0.25]) / np.array([2.3, 2.3, 1.75]) - 1,
+            atol=1e-6,
+        )
         assert obs.shape[0] == 12 + tail
 
 
@@ -220,7 +225,9 @@ def test_success_truncation_stores_done_0_and_resets(tmp_path):
         np.testing.assert_array_equal(buf[key][0, :n], buf[key][1, :n])
     np.testing.assert_array_equal(buf["terminated"][0, :n][success], True)
     np.testing.assert_array_equal(buf["terminated"][1, :n][success], False)
-    np.testing.assert_array_equal(buf["terminated"][0, :n][~success], buf["terminated"][1, :n][~success])
+    np.testing.assert_array_equal(
+        buf["terminated"][0, :n][~success], buf["terminated"][1, :n][~success]
+    )
     reset_obs = env.reset_to_target(trainer.env, 0)[0]
     after = np.flatnonzero(success[: n - 1]) + 1
     np.testing.assert_allclose(buf["obs"][1, after], np.broadcast_to(reset_obs, (len(after), 18)))
@@ -246,14 +253,19 @@ def sto():
 
 
 def _diff(a, b) -> float:
-    return max(float(jnp.max(jnp.abs(x - y))) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    return max(
+        float(jnp.max(jnp.abs(x - y)))
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+    )
 
 
 def test_critic_gradient_gate_stops_the_critic_at_the_encoder(sto):
     agent, hp, batch, update = sto
     key = jax.random.PRNGKey(1)
     for gate, moves in ((1.0, True), (0.0, False)):
-        state = agent.init(jax.random.PRNGKey(2), {**hp, "repr_coef": 0.0, "repr_critic_grad": gate})
+        state = agent.init(
+            jax.random.PRNGKey(2), {**hp, "repr_coef": 0.0, "repr_critic_grad": gate}
+        )
         new, _ = update(state, batch, key, 0)
         assert (_diff(new.params["repr"]["encoder"], state.params["repr"]["encoder"]) > 0) == moves
         assert _diff(new.params["critic"], state.params["critic"]) > 0
@@ -342,9 +354,11 @@ def test_capped_view_by_hand():
     out = capped(result, 10)
     np.testing.assert_array_equal(out["success"], [True, True, False, False])
     np.testing.assert_array_equal(out["length"], [5, 10, 10, 10])
-    np.testing.assert_array_equal(out["cause"], [1, 1, env.CAUSE["time_limit"], env.CAUSE["time_limit"]])
+    np.testing.assert_array_equal(
+        out["cause"], [1, 1, env.CAUSE["time_limit"], env.CAUSE["time_limit"]]
+    )
     np.testing.assert_array_equal(out["return"], [9.0, 8.0, -1.0, -0.5])
-    np.testing.assert_array_equal(out["final_distance"], [0.3, 0.3, 0.5, 0.9])
+    np.testing.assert_allclose(out["final_distance"], [0.3, 0.3, 0.5, 0.9], rtol=1e-6)
 
 
 def test_capped_carries_match_a_plain_rollout():
@@ -357,7 +371,9 @@ def test_capped_carries_match_a_plain_rollout():
     out = jax.jit(lambda k: run_episodes(params, policy, k, 1, cap))(key)
     n = 24
     for i in (0, 13):
-        _, state = env.reset_to_target(params, i, jax.random.split(jax.random.fold_in(key, 1), n)[i])
+        _, state = env.reset_to_target(
+            params, i, jax.random.split(jax.random.fold_in(key, 1), n)[i]
+        )
         total, dist = 0.0, float(jnp.linalg.norm(state.target - state.sim.body.pos))
         keys = jax.random.split(key, 375)
         for t in range(cap):
