@@ -1,5 +1,23 @@
-"""Shared test setup: cheaper XLA:CPU compiles, a persistent JAX compilation cache and
-env-state builders."""
+"""Shared test setup: cheaper XLA:CPU compiles, a persistent JAX compilation cache,
+env-state builders, and the session's tiny trainers.
+
+Fixtures other tests can use (session-scoped; names are stable):
+
+- ``build``: builders of constructed env states (``build.sim``, ``build.state``,
+  ``build.stack``).
+- ``tiny_trainer(algo, rep, loop="reference")``: the trainer of
+  ``tiny_runs.tiny_config(algo, rep)`` (the ``TINY`` shape), built once per session;
+  its jitted ``block``/``evaluate`` compile on first use, once per session.
+- ``tiny_training(algo, rep, chunks=TINY_CHUNKS, loop="reference")``: that trainer run
+  from its default seed with ``tiny_runs.train_chunks`` for at least ``chunks`` chunks
+  (the run is extended on demand and shared): ``.trainer``, ``.logs`` (host logs per
+  chunk), ``.states`` (host copies of the state before chunk 1, after chunk 1, ...)
+  and ``.evaluate(chunk)`` (the trainer's evaluation of ``states[chunk]``, cached).
+  Treat all of it as read-only.
+
+The reference loop is what ``runner.run`` uses on the CPU, so a run directory of the
+same config (``runner.run(tiny_config(...))``) reuses these programs from the cache.
+"""
 
 from __future__ import annotations
 
@@ -17,11 +35,14 @@ from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
+from tiny_runs import TINY_CHUNKS, tiny_config, train_chunks
 
 from jaxogn.env import EnvParams, EnvState, SimState
 from jaxogn.pid import pid_reset
 from jaxogn.sim.dynamics import RigidBody, euler_to_quat
+from jaxogn.training.trainer import make_train
 
 
 def pytest_configure(config):
@@ -88,3 +109,55 @@ def stack(trees):
 def build():
     """Builders of constructed states: ``build.sim``, ``build.state``, ``build.stack``."""
     return SimpleNamespace(sim=sim_at, state=state_at, stack=stack)
+
+
+@pytest.fixture(scope="session")
+def tiny_trainer():
+    """``get(algo, rep, loop="reference")``: the session's trainer of ``tiny_config``."""
+    trainers = {}
+
+    def get(algo, rep, loop="reference"):
+        if (algo, rep, loop) not in trainers:
+            trainers[algo, rep, loop] = make_train(tiny_config(algo, rep), loop=loop)
+        return trainers[algo, rep, loop]
+
+    return get
+
+
+class TinyTraining:
+    """One tiny run of a trainer, extended on demand (see ``tiny_training``)."""
+
+    def __init__(self, trainer):
+        self.trainer = trainer
+        self._state = trainer.init()  # device arrays, as the block's outputs are
+        self.states = [jax.device_get(self._state)]
+        self.logs = []
+        self._evaluations = {}
+
+    def extend(self, chunks):
+        while len(self.logs) < chunks:
+            self._state, logs = train_chunks(self.trainer, self._state, 1)
+            self.logs += logs
+            self.states.append(jax.device_get(self._state))
+        return self
+
+    def evaluate(self, chunk):
+        """The evaluation results (host arrays) of ``states[chunk]``."""
+        if chunk not in self._evaluations:
+            results = self.trainer.evaluate(self.states[chunk])
+            self._evaluations[chunk] = jax.tree.map(np.asarray, jax.device_get(results))
+        return self._evaluations[chunk]
+
+
+@pytest.fixture(scope="session")
+def tiny_training(tiny_trainer):
+    """``get(algo, rep, chunks=TINY_CHUNKS, loop="reference")``: the session's tiny run
+    of that trainer, trained for at least ``chunks`` chunks (see the module docstring)."""
+    runs = {}
+
+    def get(algo, rep, chunks=TINY_CHUNKS, loop="reference"):
+        if (algo, rep, loop) not in runs:
+            runs[algo, rep, loop] = TinyTraining(tiny_trainer(algo, rep, loop))
+        return runs[algo, rep, loop].extend(chunks)
+
+    return get

@@ -8,7 +8,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 import pytest
-from tiny_runs import assert_trees_close
+from tiny_runs import TINY_CHUNKS, assert_trees_close, tiny_config, tiny_updates, train_chunks
 
 from jaxogn.config import make_config
 from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, REPRS
@@ -16,8 +16,8 @@ from jaxogn.training.trainer import Schedule, make_train, schedule
 
 #: Every algorithm bare and with a representation, every representation at least once,
 #: AmelPredSto under the hard (DQN) and the soft (TD3) target update. Each pair compiles
-#: both loops (60-140 s on a 2-core CI machine); that every one of the 13 pairs trains is
-#: test_representation_training's job.
+#: the fused loop; the reference loop is the session's ``tiny_training`` run (the CPU's
+#: default loop, shared with test_representation_training and the run-directory tests).
 PAIRS = [
     ("dqn", "none"),
     ("dqn", "amelpred-sto"),
@@ -33,11 +33,6 @@ PAIRS = [
 def test_pairs_cover_every_algorithm_and_representation():
     assert {a for a, _ in PAIRS} == set(ALGOS) and {r for _, r in PAIRS} == set(REPRS)
     assert not {r for a, r in PAIRS if a == "dqn"} & set(CONTINUOUS_ONLY_REPRS)
-
-
-def _config(algo, rep, **run):
-    small = dict(total_steps=144, chunk_steps=144, learning_starts=96, eval_chunks=(1,))
-    return make_config(algo, rep, "smoke", **{**small, **run})
 
 
 def test_schedule_of_the_paper_presets():
@@ -71,49 +66,52 @@ def test_schedule_falls_back_to_traced_gates_when_unaligned():
 EVALUATED = {("td3", "amelpred-sto"), ("sac", "none"), ("dqn", "amelpred-sto")}
 
 
-def _run(config, loop, evaluate=True):
-    trainer = make_train(config, loop=loop)
-    state = trainer.init()
-    state, logs = trainer.chunk(state)
-    episodes = {}
-    if evaluate:
-        results = trainer.evaluate(state)
-        episodes = {k: np.mean(results[k]) for k in ("return", "final_distance", "success")}
-    return jax.device_get((logs, state.seeds.agent)), jax.device_get(episodes)
+def _trained(run, chunks=TINY_CHUNKS):
+    """What both loops must agree on: the logs of every chunk and the agent state."""
+    return run.logs[:chunks], run.states[chunks].seeds.agent
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("algo,rep", PAIRS, ids=[f"{a}-{r}" for a, r in PAIRS])
-def test_fused_loop_equals_the_reference_loop(algo, rep):
-    config = _config(algo, rep)
-    evaluate = (algo, rep) in EVALUATED
-    (ref_train, ref_eval), (fused_train, fused_eval) = (
-        _run(config, "reference", evaluate),
-        _run(config, "fused", evaluate),
-    )
+def test_fused_loop_equals_the_reference_loop(algo, rep, tiny_training):
+    ref = tiny_training(algo, rep)
+    fused = tiny_training(algo, rep, loop="fused")
+    assert fused.trainer.loop == "fused" and ref.trainer.loop == "reference"
+    # The TINY run: 100 random-action iterations, then 100 that update (DQN every 4th).
+    updates = tiny_updates(ref.trainer.config)
+    assert updates == (25 if algo == "dqn" else 100)
+    assert [int(log["updates"]) for log in ref.logs[:TINY_CHUNKS]] == [0, updates]
     # Same arithmetic except where XLA vectorises a reduction differently in the two
-    # programs: after 48 updates logs, parameters and optimiser states agree to float32
-    # round-off (measured <= 1.2e-5 of each leaf's scale; many pairs bit-identical);
-    # over hundreds of updates it grows as any RL run's does (ReLU units switching), so
-    # the horizon is short. A 60 s closed-loop evaluation flight can amplify it to
-    # centimetres in a single episode, so evaluation compares the means over episodes.
-    assert_trees_close(ref_train, fused_train, 1e-4)
-    for key, value in ref_eval.items():
-        assert abs(fused_eval[key] - value) <= 0.01 * max(1.0, abs(value)), key
+    # programs: after 25-100 updates logs, parameters and optimiser states agree to float32
+    # round-off (many pairs bit-identical); over hundreds of updates it grows as any RL
+    # run's does (ReLU units switching), so the horizon is short. A closed-loop
+    # evaluation flight can amplify it to centimetres in a single episode, so
+    # evaluation compares the means over episodes.
+    assert_trees_close(_trained(ref), _trained(fused), 1e-4)
+    if (algo, rep) in EVALUATED:
+        # the reference trainer's evaluation program flies both loops' parameters
+        want, got = ref.evaluate(TINY_CHUNKS), ref.trainer.evaluate(fused.states[TINY_CHUNKS])
+        for key in ("return", "final_distance", "success"):
+            value = np.mean(want[key])
+            assert abs(np.mean(got[key]) - value) <= 0.01 * max(1.0, abs(value)), key
 
 
 def test_fused_loop_with_an_unaligned_schedule_matches():
-    config = _config("td3", "none", learning_starts=97)
+    # Another shape on purpose: learning starts off the fused body's period (TD3's
+    # policy delay, 2), so the fused loop falls back to traced gates.
+    config = tiny_config("td3", "none", learning_starts=97)
+    runs = []
+    for loop in ("reference", "fused"):
+        trainer = make_train(config, loop=loop)
+        state, logs = train_chunks(trainer, trainer.init(), TINY_CHUNKS)
+        runs.append(jax.device_get((logs, state.seeds.agent)))
     assert make_train(config, loop="fused").schedule.period == 1
-    (ref_train, _), (fused_train, _) = (
-        _run(config, "reference", False),
-        _run(config, "fused", False),
-    )
-    assert_trees_close(ref_train, fused_train, 1e-4)
+    assert [int(log["updates"]) for log in runs[0][0]] == [3, 100]
+    assert_trees_close(runs[0], runs[1], 1e-4)
 
 
 def test_block_iterations_must_divide_the_chunk():
     with pytest.raises(ValueError, match="divide a chunk"):
-        make_train(_config("td3", "none"), loop="fused", block_iterations=7)
+        make_train(tiny_config("td3", "none"), loop="fused", block_iterations=7)
     with pytest.raises(ValueError, match="unknown loop"):
-        make_train(_config("td3", "none"), loop="fast")
+        make_train(tiny_config("td3", "none"), loop="fast")

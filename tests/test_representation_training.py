@@ -1,11 +1,11 @@
 """Every algorithm x representation pair trains end to end, and its representation
-loss decreases over a smoke run."""
+loss decreases over a smoke run (the session's ``tiny_training`` runs, which the
+fused-loop equivalence and the run-directory tests share)."""
 
+import jax
 import numpy as np
 import pytest
-
-from jaxogn.config import make_config
-from jaxogn.training.trainer import make_train
+from tiny_runs import tiny_updates
 
 PAIRS = [
     ("dqn", "amelpred-det"),
@@ -19,31 +19,23 @@ PAIRS = [
     ("sac", "spr"),
     ("sac", "ni"),
 ]
+#: 8 chunks of the TINY shape: 100 random-action steps, then 700 steps that update (the
+#: same horizon as the former 4 x 200-step run); chunks 3-8 are more calls of the same
+#: compiled block, so the length costs run time only.
+CHUNKS = 8
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("algo,kind", PAIRS)
-def test_representation_loss_decreases_over_a_smoke_run(algo, kind):
-    cfg = make_config(
-        algo,
-        kind,
-        "smoke",
-        num_seeds=2,
-        total_steps=800,
-        chunk_steps=200,
-        learning_starts=100,
-        buffer_capacity=1024,
-        eval_chunks=(4,),
-        eval_trials=1,
-        agent={"hidden": (16, 16)},
-        representation={"hidden_dim": 32, "latent_dim": 8, "model_hidden_dim": 32},
-    )
-    trainer = make_train(cfg)
-    state = trainer.init()
-    losses = []
-    for _ in range(cfg.num_chunks):
-        state, logs = trainer.chunk(state)
-        losses.append(np.asarray(logs["losses"]["repr_loss"]))
-    losses = np.stack(losses)  # (chunks, seeds)
+def test_representation_loss_decreases_over_a_smoke_run(algo, kind, tiny_training):
+    run = tiny_training(algo, kind, chunks=CHUNKS)
+    updates = tiny_updates(run.trainer.config)
+    assert updates == (25 if algo == "dqn" else 100)
+    assert [int(log["updates"]) for log in run.logs[:CHUNKS]] == [0] + [updates] * (CHUNKS - 1)
+    # chunk 1 is random actions only; from chunk 2 on every iteration updates
+    losses = np.stack([log["losses"]["repr_loss"] for log in run.logs[1:CHUNKS]])
+    assert losses.shape == (CHUNKS - 1, 2)  # (chunks, seeds)
     assert np.all(np.isfinite(losses)) and np.all(losses[0] > 0)
     assert np.all(losses[-1] < losses[0]), losses
+    for leaf in (run.states[CHUNKS].seeds.agent.params, run.logs[CHUNKS - 1]["losses"]):
+        assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(leaf))

@@ -1,10 +1,20 @@
-"""The tiny training run that the run-directory, sweep and device tests share, and
-helpers that compare two runs: their metrics records, or two pytrees leaf by leaf."""
+"""The one tiny training shape that every test needing a trainer uses (``TINY``; a test
+that needs another shape says why), the way those tests drive a trainer
+(``train_chunks``: the compiled blocks that ``runner.run`` runs, so a direct test and a
+run-directory test of the same config compile one program between them, through the
+persistent compilation cache), and helpers that compare two runs: their metrics
+records, or two pytrees leaf by leaf.
+
+``conftest.py`` builds and trains each algorithm x representation at this shape once per
+session (fixtures ``tiny_trainer`` and ``tiny_training``)."""
 
 import json
 
 import jax
 import numpy as np
+
+from jaxogn.config import make_config
+from jaxogn.training.trainer import combine
 
 #: Two chunks of 2 seeds: 100 random-action transitions, then 100 with an update each,
 #: on two targets and 3 s episodes.
@@ -18,6 +28,8 @@ TINY = dict(
     eval_trials=1,
     task={"targets": [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]], "episode_time": 3.0},
 )
+#: Chunks of a ``TINY`` run (``runner.run`` runs this many; ``tiny_training`` may run on).
+TINY_CHUNKS = 2
 #: float32 round-off between programs that vectorise differently.
 CLOSE = dict(rtol=1e-3, atol=1e-3)
 TIMING = ("seconds", "steps_per_s", "updates_per_s")
@@ -59,3 +71,34 @@ def assert_trees_close(want, got, tol):
         np.testing.assert_allclose(
             b, a, rtol=0, atol=tol * scale + 1e-7, err_msg=jax.tree_util.keystr(path)
         )
+
+
+def tiny_config(algo="td3", rep="none", **run):
+    """The smoke preset at the ``TINY`` shape (``run``: further run-field overrides, which
+    make another program: say why where a test passes any)."""
+    return make_config(algo, rep, "smoke", **{**TINY, **run})
+
+
+def tiny_updates(config):
+    """Gradient updates in each chunk after the first of a ``TINY`` run (the first is
+    random actions): an update call every ``train_freq`` of the chunk's 100 iterations
+    (DQN 4, the others 1), ``gradient_steps`` each."""
+    return TINY["chunk_steps"] // config.agent.train_freq * config.agent.gradient_steps
+
+
+def train_chunks(trainer, state, chunks):
+    """``chunks`` chunks from ``state`` as ``runner.run`` runs them (the trainer's
+    compiled ``block``, ``blocks_per_chunk`` times, logs combined on the host); returns
+    (state, [host logs per chunk]). Beyond ``num_chunks`` the run simply goes on (DQN's
+    epsilon stays at its final value)."""
+    logs = []
+    for _ in range(chunks):
+        start = int(state.iteration)
+        sums = []
+        for _ in range(trainer.blocks_per_chunk):
+            state, block_sums = trainer.block(state)
+            sums.append(jax.device_get(block_sums))
+        log = jax.tree.map(np.asarray, combine(sums))
+        log["updates"] = trainer.chunk_updates(start)
+        logs.append(log)
+    return state, logs
