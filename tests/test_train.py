@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny_runs import TINY, TINY_CHUNKS, deterministic, lines, tiny_config, train_chunks
 
 from jaxogn.cli import main as cli
 from jaxogn.config import make_config
@@ -21,24 +22,6 @@ from jaxogn.training.metrics import (
     success_rate,
 )
 from jaxogn.training.trainer import TRACE_COUNTS, make_train, updates_before
-
-SMOKE = dict(
-    num_seeds=2,
-    total_steps=600,
-    chunk_steps=200,
-    learning_starts=100,
-    buffer_capacity=512,
-    eval_chunks=(3,),
-    eval_trials=1,
-)
-
-
-def _deterministic(records):
-    """Metrics records without wall-clock fields."""
-    drop = {"seconds", "steps_per_s", "updates_per_s"}
-    return [
-        {k: v for k, v in r.items() if k not in drop} for r in records if r["kind"] != "compile"
-    ]
 
 
 # ---- metrics on constructed trajectories ---------------------------------------------
@@ -108,24 +91,24 @@ def test_updates_before_counts_gated_updates():
     params=[("td3", "none"), ("sac", "amelpred-sto")],
     ids=["td3", "sac-amelpredsto"],
 )
-def two_runs(request):
-    cfg = make_config(*request.param, "smoke", **SMOKE)
+def two_runs(request, tiny_training):
+    """The session's tiny run and a second trainer of the same config run alike (its
+    program comes from the compilation cache; its trace is counted)."""
+    shared = tiny_training(*request.param)
     before = TRACE_COUNTS["chunk"]
-    runs = []
-    for _ in range(2):
-        trainer = make_train(cfg)
-        state = trainer.init()
-        logs = []
-        for _ in range(cfg.num_chunks):
-            state, log = trainer.chunk(state)
-            logs.append(jax.device_get(log))
-        runs.append((trainer, state, logs))
+    trainer = make_train(tiny_config(*request.param))
+    state, logs = train_chunks(trainer, trainer.init(), TINY_CHUNKS)
+    runs = [
+        (shared.trainer, shared.states[TINY_CHUNKS], shared.logs[:TINY_CHUNKS]),
+        (trainer, jax.device_get(state), logs),
+    ]
     return runs, TRACE_COUNTS["chunk"] - before
 
 
 def test_chunk_is_traced_once_per_trainer(two_runs):
-    runs, traces = two_runs
-    assert traces == len(runs)  # 3 chunks each, one trace per trainer
+    (_, (trainer, _, _)), traces = two_runs
+    assert trainer.blocks_per_chunk == 2  # 4 calls of the block, 2 chunks, one trace
+    assert traces == 1
 
 
 def test_seeds_are_independent(two_runs):
@@ -145,35 +128,47 @@ def test_same_seed_is_bit_identical(two_runs):
         np.testing.assert_array_equal(a, b)
 
 
+def test_compiled_chunk_equals_its_blocks(tiny_training):
+    """``Trainer.chunk`` (a chunk's blocks and their logs in one program) continues the
+    run exactly as the blocks ``runner.run`` calls do."""
+    run = tiny_training("td3", "none")
+    trainer = make_train(tiny_config("td3", "none"))
+    state = trainer.init()
+    for chunk in range(TINY_CHUNKS):
+        state, logs = trainer.chunk(state)
+        want = run.logs[chunk]
+        assert int(logs["updates"]) == int(want["updates"]) == (0, 100)[chunk]
+        for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(logs), strict=True):
+            np.testing.assert_allclose(np.asarray(b), a, rtol=1e-6, atol=1e-7)
+    for a, b in zip(jax.tree.leaves(run.states[TINY_CHUNKS]), jax.tree.leaves(state), strict=True):
+        np.testing.assert_array_equal(np.asarray(b), a)
+
+
 # ---- the host loop: outputs, resume, no silent overwrite -------------------------------------
 @pytest.fixture(scope="module")
-def straight_run(tmp_path_factory):
-    cfg = make_config("sac", "amelpred-det", "smoke", **SMOKE)
-    out = tmp_path_factory.mktemp("straight")
-    _, records = runner.run(cfg, out, progress=False, checkpoint_every=1)
-    return cfg, out, records
+def straight_run(tiny_run_dir):
+    return tiny_config("sac", "amelpred-det"), *tiny_run_dir("sac", "amelpred-det")
 
 
 def test_run_directory_layout(straight_run):
     cfg, out, records = straight_run
     saved = json.loads((out / "config.json").read_text())
     assert saved["method"] == "SAC-AmelPredDet" and saved["preset"] == "smoke"
-    lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
-    assert [r["kind"] for r in lines] == ["compile", "chunk", "chunk", "chunk", "eval"]
-    evals = np.load(out / "eval" / "step_0000600.npz")
-    assert evals["success"].shape == (2, 24, 1)
-    assert evals["positions"].shape[:3] == (2, 24, 1)
+    assert [r["kind"] for r in lines(out)] == ["compile", "chunk", "chunk", "eval"]
+    evals = np.load(out / "eval" / "step_0000200.npz")
+    targets = len(TINY["task"]["targets"])
+    assert evals["success"].shape == (2, targets, 1)
+    assert evals["positions"].shape[:3] == (2, targets, 1)
     assert np.all(evals["valid"].sum(-1) == evals["length"])
     assert (out / "checkpoints").is_dir()
 
 
 def test_resume_gives_the_same_metrics(straight_run, tmp_path):
     cfg, _, straight = straight_run
-    runner.run(cfg, tmp_path, progress=False, checkpoint_every=1, stop_after=2)
+    runner.run(cfg, tmp_path, progress=False, checkpoint_every=1, stop_after=1)
     _, resumed = runner.run(cfg, tmp_path, progress=False, checkpoint_every=1, resume=True)
-    all_records = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
-    assert _deterministic(all_records) == _deterministic(straight)
-    assert [r["chunk"] for r in resumed if r["kind"] == "chunk"] == [3]
+    assert deterministic(lines(tmp_path)) == deterministic(straight)
+    assert [r["chunk"] for r in resumed if r["kind"] == "chunk"] == [2]
 
 
 def test_existing_run_is_never_overwritten(straight_run):
@@ -203,7 +198,7 @@ def test_eval_command_restores_the_checkpoint(straight_run, capsys, tmp_path):
     printed = capsys.readouterr().out
     last = [r for r in records if r["kind"] == "eval"][-1]
     assert f"SR {np.mean(last['sr']):.3f}" in printed
-    assert np.load(tmp_path / "e.npz")["return"].shape == (2, 24, 1)
+    assert np.load(tmp_path / "e.npz")["return"].shape == (2, len(TINY["task"]["targets"]), 1)
 
 
 # ---- command-line validation ---------------------------------------------------------------
@@ -234,14 +229,58 @@ def test_invalid_input_exits_2_before_compiling(argv, reason, capsys, tmp_path):
 NEAR_TARGET = {"targets": [[0.6, 0.0, 1.0]], "episode_time": 12.0}
 
 
+#: Random-policy draws behind the margin, and its width in standard errors.
+RANDOM_DRAWS, MARGIN_SE = 32, 3.0
+
+
+def _random_draws(env, discrete, trials, draws):
+    """The random policy (one uniform random action per episode: as the trained policy
+    is deterministic, so is each draw) evaluated ``draws`` times like one trained seed
+    (``trials`` episodes per target): summaries of shape (draws,)."""
+
+    def evaluate(key):
+        def policy(obs):
+            k = jax.random.fold_in(key, obs.shape[0])
+            if discrete:
+                return jax.random.randint(k, (obs.shape[0],), 0, 9)
+            return jax.random.uniform(k, (obs.shape[0], 4), minval=-1.0, maxval=1.0)
+
+        return run_episodes(env, policy, jax.random.fold_in(key, 1), trials)
+
+    keys = jax.random.split(jax.random.PRNGKey(1), draws)
+    return summarise(jax.jit(jax.vmap(evaluate))(keys), env)
+
+
+def beats_random(trained, random, seeds, k=MARGIN_SE):
+    """Whether the mean over ``seeds`` trained seeds (``trained``: per-seed means) lies
+    beyond what the mean of as many random-policy seeds reaches by chance: the random
+    draws' mean + ``k`` standard errors of a ``seeds``-seed mean (higher is better).
+    Returns (verdict, trained mean, threshold)."""
+    threshold = np.mean(random) + k * np.std(random, ddof=1) / np.sqrt(seeds)
+    return bool(np.mean(trained) > threshold), float(np.mean(trained)), float(threshold)
+
+
+def test_the_random_margin_on_hand_values():
+    # draws 0, 1, 2, 3: mean 1.5, sample std sqrt(5/3) = 1.291; for 3 seeds one SE is
+    # 1.291 / sqrt(3) = 0.745, so the threshold is 1.5 + 3 x 0.745 = 3.736
+    verdict, mean, threshold = beats_random([3.8, 3.8, 3.8], [0, 1, 2, 3], 3)
+    assert verdict and mean == pytest.approx(3.8) and threshold == pytest.approx(3.7361, abs=1e-4)
+    assert not beats_random([3.7, 3.7, 3.7], [0, 1, 2, 3], 3)[0]
+    # more seeds, a narrower margin: 1.5 + 3 x 1.291 / sqrt(12) = 2.618
+    assert beats_random([3.7] * 12, [0, 1, 2, 3], 12)[0]
+    # lower is better (DTS): negated
+    assert beats_random(-np.array([0.1, 0.2]), -np.array([0.9, 1.0, 1.1]), 2)[0]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["dqn", "td3", "sac"])
 def test_smoke_training_beats_random_policy(algo):
     # Adam at 1e-3 (TD3's default) for all three: SB3's DQN 1e-4 and SAC 3e-4 are rates
     # for 10^5-10^6 steps, and at 8 000 they leave the verdict to the seed. Base seeds
-    # 0/1/2 (mean return; needed: DQN > -6.1, SAC > -11.4): DQN -7.9/-1.7/-5.3 at 1e-4,
-    # 8.0/1.1/1.0 at 1e-3; SAC -8.8/-12.6/-10.5 (DTS 0.46/0.47/0.46, needed < 0.465) at
-    # 3e-4, -6.2/-2.0/-2.8 (DTS 0.30/0.07/0.05) at 1e-3; TD3 -9.0/-6.5/-2.9.
+    # 0/1/2 (mean return): DQN -7.9/-1.7/-5.3 at 1e-4, 8.0/1.1/1.0 at 1e-3; SAC
+    # -8.8/-12.6/-10.5 (DTS 0.46/0.47/0.46) at 3e-4, -6.2/-2.0/-2.8 (DTS 0.30/0.07/0.05)
+    # at 1e-3; TD3 -9.0/-6.5/-2.9. Its own shape (8 000 steps, 12 s episodes near one
+    # target): learning needs far more updates than the TINY run's 100.
     agent = {"batch_size": 128, "hidden": (64, 64), "gradient_steps": 2, "lr": 1e-3}
     if algo == "dqn":
         agent.update(target_update_interval=250, train_freq=1)
@@ -263,16 +302,12 @@ def test_smoke_training_beats_random_policy(algo):
     trainer = make_train(cfg)
     _, _, evals = jax.jit(trainer.train)()
     trained = summarise(evals[-1], trainer.env)
-
-    def random_policy(obs):
-        key = jax.random.PRNGKey(obs.shape[0])
-        if trainer.env.discrete:
-            return jax.random.randint(key, (obs.shape[0],), 0, 9)
-        return jax.random.uniform(key, (obs.shape[0], 4), minval=-1.0, maxval=1.0)
-
-    baseline = summarise(
-        jax.jit(lambda k: run_episodes(trainer.env, random_policy, k, 16))(jax.random.PRNGKey(1)),
-        trainer.env,
-    )
-    assert np.mean(trained["return"]) > baseline["return"] + 2.5
-    assert np.mean(trained["dts"]) < 0.5 * baseline["dts"]
+    # The verdict is over the seeds' mean against the random policy's spread at the same
+    # number of seeds and episodes, not one seed against a fixed number: a CPU whose
+    # float round-off moves one seed still leaves the mean beyond the margin.
+    random = _random_draws(trainer.env, trainer.env.discrete, cfg.eval_trials, RANDOM_DRAWS)
+    assert trained["return"].shape == (3,) and random["return"].shape == (RANDOM_DRAWS,)
+    verdict = beats_random(trained["return"], random["return"], cfg.num_seeds)
+    assert verdict[0], ("return: trained mean, threshold", verdict[1:], trained["return"])
+    verdict = beats_random(-trained["dts"], -random["dts"], cfg.num_seeds)
+    assert verdict[0], ("-DTS: trained mean, threshold", verdict[1:], trained["dts"])
