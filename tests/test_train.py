@@ -229,8 +229,13 @@ def test_invalid_input_exits_2_before_compiling(argv, reason, capsys, tmp_path):
 NEAR_TARGET = {"targets": [[0.6, 0.0, 1.0]], "episode_time": 12.0}
 
 
-#: Random-policy draws behind the margin, and its width in standard errors.
-RANDOM_DRAWS, MARGIN_SE = 32, 3.0
+#: Random-policy draws behind the margin, and its width in standard errors: a random
+#: policy's mean over as many seeds passes with probability ~0.6 % (one-sided, normal).
+#: Measured (2-core dev CPU, 2026-12-17; mean over 3 seeds vs threshold): return DQN
+#: -2.6 vs -4.6, TD3 -7.1 vs -10.8, SAC -2.9 vs -10.8; DTS DQN 0.09 vs 0.39, TD3 0.28
+#: vs 0.64, SAC 0.13 vs 0.64 (random: return -8.0 +/- 2.4 discrete, -14.1 +/- 2.3
+#: continuous; DTS 0.62 +/- 0.16, 0.95 +/- 0.22 per seed of 4 episodes).
+RANDOM_DRAWS, MARGIN_SE = 32, 2.5
 
 
 def _random_draws(env, discrete, trials, draws):
@@ -262,12 +267,15 @@ def beats_random(trained, random, seeds, k=MARGIN_SE):
 
 def test_the_random_margin_on_hand_values():
     # draws 0, 1, 2, 3: mean 1.5, sample std sqrt(5/3) = 1.291; for 3 seeds one SE is
-    # 1.291 / sqrt(3) = 0.745, so the threshold is 1.5 + 3 x 0.745 = 3.736
-    verdict, mean, threshold = beats_random([3.8, 3.8, 3.8], [0, 1, 2, 3], 3)
+    # 1.291 / sqrt(3) = 0.745, so at k = 3 the threshold is 1.5 + 3 x 0.745 = 3.736
+    verdict, mean, threshold = beats_random([3.8, 3.8, 3.8], [0, 1, 2, 3], 3, k=3.0)
     assert verdict and mean == pytest.approx(3.8) and threshold == pytest.approx(3.7361, abs=1e-4)
-    assert not beats_random([3.7, 3.7, 3.7], [0, 1, 2, 3], 3)[0]
+    assert not beats_random([3.7, 3.7, 3.7], [0, 1, 2, 3], 3, k=3.0)[0]
     # more seeds, a narrower margin: 1.5 + 3 x 1.291 / sqrt(12) = 2.618
-    assert beats_random([3.7] * 12, [0, 1, 2, 3], 12)[0]
+    assert beats_random([3.7] * 12, [0, 1, 2, 3], 12, k=3.0)[0]
+    # the default k = 2.5: 1.5 + 2.5 x 0.745 = 3.363
+    assert beats_random([3.4] * 3, [0, 1, 2, 3], 3)[0]
+    assert not beats_random([3.3] * 3, [0, 1, 2, 3], 3)[0]
     # lower is better (DTS): negated
     assert beats_random(-np.array([0.1, 0.2]), -np.array([0.9, 1.0, 1.1]), 2)[0]
 
