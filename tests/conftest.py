@@ -14,6 +14,9 @@ Fixtures other tests can use (session-scoped; names are stable):
   chunk), ``.states`` (host copies of the state before chunk 1, after chunk 1, ...)
   and ``.evaluate(chunk)`` (the trainer's evaluation of ``states[chunk]``, cached).
   Treat all of it as read-only.
+- ``tiny_run_dir(algo, rep)``: a finished run directory of ``runner.run(tiny_config(algo,
+  rep), checkpoint_every=1)`` (2 chunks, both checkpointed, one evaluation at step 200),
+  made once per session: ``(path, records)``. Read-only: copy it before changing it.
 
 The reference loop is what ``runner.run`` uses on the CPU, so a run directory of the
 same config (``runner.run(tiny_config(...))``) reuses these programs from the cache.
@@ -40,6 +43,7 @@ import pytest
 from tiny_runs import TINY_CHUNKS, tiny_config, train_chunks
 
 from jaxogn.env import EnvParams, EnvState, SimState
+from jaxogn.experiment import runner
 from jaxogn.pid import pid_reset
 from jaxogn.sim.dynamics import RigidBody, euler_to_quat
 from jaxogn.training.trainer import make_train
@@ -159,5 +163,20 @@ def tiny_training(tiny_trainer):
         if (algo, rep, loop) not in runs:
             runs[algo, rep, loop] = TinyTraining(tiny_trainer(algo, rep, loop))
         return runs[algo, rep, loop].extend(chunks)
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def tiny_run_dir(tmp_path_factory):
+    """``get(algo, rep)``: the session's finished run directory of ``tiny_config``."""
+    runs = {}
+
+    def get(algo, rep):
+        if (algo, rep) not in runs:
+            out = tmp_path_factory.mktemp(f"tiny-{algo}-{rep}") / "run"
+            _, records = runner.run(tiny_config(algo, rep), out, progress=False, checkpoint_every=1)
+            runs[algo, rep] = (out, records)
+        return runs[algo, rep]
 
     return get

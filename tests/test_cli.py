@@ -15,11 +15,10 @@ import time
 from pathlib import Path
 
 import pytest
-from tiny_runs import TINY
 
 from jaxogn.cli import cost, grid, render, report
 from jaxogn.cli import main as cli
-from jaxogn.config import PRESET_HELP, make_config
+from jaxogn.config import PRESET_HELP
 from jaxogn.experiment import runner
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -70,10 +69,8 @@ def test_descriptions_are_sentences_and_bench_names_itself():
 
 # ---- bad files: exit 2, one line naming the file and the fix --------------------------------
 @pytest.fixture(scope="module")
-def finished_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("cli") / "run"
-    runner.run(make_config("td3", "none", "smoke", **TINY), out, progress=False)
-    return out
+def finished_run(tiny_run_dir):
+    return tiny_run_dir("td3", "none")[0]  # read-only: the tests below change copies
 
 
 def _copy(run: Path, tmp_path: Path) -> Path:
@@ -147,6 +144,8 @@ def test_render_of_a_bad_npz(finished_run, tmp_path, capsys, kind):
 
 
 # ---- Ctrl-C ------------------------------------------------------------------------------
+#: The smoke preset, not TINY: the command line cannot set TINY's two-target task, and
+#: 12 chunks of 500 steps keep the run going long enough for SIGINT to land mid-run.
 SMOKE_ARGV = ["train", "--repr", "none", "--preset", "smoke", "--steps", "6000"]
 
 

@@ -9,7 +9,6 @@ import numpy as np
 import onnx
 import onnxruntime as ort
 import pytest
-from tiny_runs import TINY
 
 from jaxogn.cli import main as cli
 from jaxogn.config import make_config
@@ -107,11 +106,8 @@ def test_exported_policies_match_jax(algo, rep, recorded_obs, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    cfg = make_config("td3", "amelpred-sto", "smoke", **TINY)
-    out = tmp_path_factory.mktemp("export_run")
-    runner.run(cfg, out, progress=False, checkpoint_every=1)
-    return out
+def tiny_run(tiny_run_dir):
+    return tiny_run_dir("td3", "amelpred-sto")[0]
 
 
 def test_exported_policy_flies_like_the_jax_policy(tiny_run, tmp_path):

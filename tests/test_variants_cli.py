@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +16,6 @@ from tiny_runs import TINY
 
 from jaxogn.cli import grid
 from jaxogn.cli import main as cli
-from jaxogn.config import make_config
-from jaxogn.experiment import runner
 
 
 def _one_line_exit_2(capsys, code, *names, usage=False):
@@ -30,9 +29,10 @@ def _one_line_exit_2(capsys, code, *names, usage=False):
 
 
 @pytest.fixture(scope="module")
-def paper_run(tmp_path_factory):
+def paper_run(tiny_run_dir, tmp_path_factory):
+    """A copy of the session's TINY td3 run (the stress script writes into it)."""
     out = tmp_path_factory.mktemp("variants") / "paper"
-    runner.run(make_config("td3", "none", "smoke", **TINY), out, progress=False)
+    shutil.copytree(tiny_run_dir("td3", "none")[0], out)
     return out
 
 
