@@ -428,12 +428,18 @@ def test_grad_of_final_position_wrt_first_action():
 
 
 @pytest.mark.slow
-def test_10k_random_steps_over_1024_envs_have_no_nan():
-    """10 000 auto-reset steps of 1 024 envs under uniform random actions (10.2 M agent
+def test_10k_random_steps_have_no_nan():
+    """10 000 auto-reset steps of 128 envs under uniform random actions (1.28 M agent
     steps) in one jitted scan. k is fixed to 5 control periods: the random-k path only
     masks whole periods (its finiteness is covered by the rollout above), while the
-    dynamics, PID and reward see the same states, and the run costs 5/7 of k_max."""
-    n, steps = 1024, 10_000
+    dynamics, PID and reward see the same states, and the run costs 5/7 of k_max.
+
+    What it covers is the horizon: every env lives through 10 000 steps of auto-resets
+    (hundreds of episodes each: integrator windup, clocks and counters that outlast an
+    episode, reset keys drawn thousands of times). Width is covered elsewhere (1 024
+    envs for 100 steps above; every variant over 1 024 envs), so 128 envs instead of
+    1 024 cost 1/8 of the run time and keep the horizon (run-time bound, ~200 s before)."""
+    n, steps = 128, 10_000
     params = PARAMS.replace(k_min=5, k_max=5)
 
     def run(key):
