@@ -34,72 +34,10 @@ def assert_same_structure(a, b):
     assert [(r["kind"], r["chunk"]) for r in a] == [(r["kind"], r["chunk"]) for r in b]
 
 
-# ---- 8 seeds: sharded over 4 devices == one device -------------------------------------
-@pytest.fixture(scope="module")
-def eight():
-    """8 seeds through the Trainer API on 1 and on 4 devices: (trainer, state, logs)."""
-    cfg = make_config("td3", "none", "smoke", **{**TINY, "num_seeds": 8})
-    out = {}
-    for d in (1, 4):
-        trainer = make_train(cfg, mesh=distributed.make_mesh(d))
-        state, logs = trainer.init(), []
-        for _ in range(cfg.num_chunks):
-            state, log = trainer.chunk(state)
-            logs.append(jax.device_get(log))
-        out[d] = (trainer, state, logs)
-    return out
-
-
-def test_eight_seeds_live_on_four_devices(eight):
-    trainer, state, logs = eight[4]
-    assert trainer.padded_runs == 8
-    for leaf in jax.tree.leaves(state.seeds):
-        assert leaf.sharding.spec == P("runs") and leaf.sharding.device_set == set(jax.devices())
-        starts = sorted(s.index[0].start for s in leaf.addressable_shards)
-        assert starts == [0, 2, 4, 6] and all(s.data.shape[0] == 2 for s in leaf.addressable_shards)
-    assert state.iteration.sharding.is_fully_replicated
-    assert len(state.iteration.sharding.device_set) == 4
-    assert logs[-1]["episode_return"].shape == (8,)
-
-
-def test_chunk_gathers_only_the_small_logs(eight):
-    """Inside a compiled chunk the state never moves between devices: the only
-    collectives are all-gathers of per-run scalars (the logs), at most 8 elements."""
-    trainer, state, _ = eight[4]
-    hlo = trainer.chunk.lower(state).compile().as_text()
-    ops = re.findall(
-        r"= (\w+)\[([\d,]*)\][^=]*? (all-gather|all-reduce|all-to-all|"
-        r"collective-permute|reduce-scatter)\(",
-        hlo,
-    )
-    assert ops, "expected the log all-gathers"
-    assert {op for _, _, op in ops} == {"all-gather"}
-    assert all(int(np.prod([int(d) for d in dims.split(",") if d])) <= 8 for _, dims, _ in ops)
-
-
-def test_eight_seeds_match_unsharded(eight):
-    (_, s1, l1), (_, s4, l4) = eight[1], eight[4]
-    assert jax.tree.structure(l1) == jax.tree.structure(l4)
-    # arithmetic-free parts of the state are identical run by run
-    for get in (
-        lambda s: s.seeds.key,
-        lambda s: s.seeds.buffer.size,
-        lambda s: s.seeds.agent.hparams,
-        lambda s: s.iteration,
-    ):
-        for a, b in zip(jax.tree.leaves(get(s1)), jax.tree.leaves(get(s4)), strict=True):
-            np.testing.assert_array_equal(a, b)
-    for a, b in zip(l1, l4, strict=True):
-        assert int(a["updates"]) == int(b["updates"])
-        np.testing.assert_array_equal(a["episodes"], b["episodes"])
-        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-            np.testing.assert_allclose(x, y, **CLOSE)
-    # the tolerance tells seeds apart: the sharded seeds in another order do not match
-    swapped = np.roll(l4[-1]["losses"]["critic_loss"], 1)
-    assert not np.allclose(swapped, l1[-1]["losses"]["critic_loss"], **CLOSE)
-
-
-# ---- 6 seeds on 4 devices: padding, outputs, checkpoints, resume -------------------------
+# ---- 6 seeds on 4 devices: layout, padding, outputs, checkpoints, resume ------------------
+# One pair of runs serves every check (each layout is a program to compile, 30-60 s on a
+# 2-core CPU): 6 seeds padded to 8 runs shard 2 runs a device as 8 seeds would, and the
+# sharded sweep below (3 points x 2 seeds, padded to 8) is the same program again.
 @pytest.fixture(scope="module")
 def six(tmp_path_factory):
     """6 seeds through runner.run on 1 and on 4 devices, checkpointing every chunk."""
@@ -110,6 +48,35 @@ def six(tmp_path_factory):
         for d in (1, 4)
     }
     return cfg, root, runs
+
+
+def test_runs_live_on_four_devices(six):
+    _, _, runs = six
+    state, _ = runs[4]
+    for leaf in jax.tree.leaves(state.seeds):
+        assert leaf.sharding.spec == P("runs") and leaf.sharding.device_set == set(jax.devices())
+        starts = sorted(s.index[0].start for s in leaf.addressable_shards)
+        assert starts == [0, 2, 4, 6] and all(s.data.shape[0] == 2 for s in leaf.addressable_shards)
+    assert state.iteration.sharding.is_fully_replicated
+    assert len(state.iteration.sharding.device_set) == 4
+
+
+def test_block_gathers_only_the_small_logs(six):
+    """Inside a compiled block (what runner.run runs) the state never moves between
+    devices: the only collectives are all-gathers of per-run scalars (the logs), at most
+    8 (padded runs) elements."""
+    cfg, _, runs = six
+    trainer = make_train(cfg, mesh=distributed.make_mesh(4))
+    assert trainer.padded_runs == 8
+    hlo = trainer.block.lower(runs[4][0]).compile().as_text()
+    ops = re.findall(
+        r"= (\w+)\[([\d,]*)\][^=]*? (all-gather|all-reduce|all-to-all|"
+        r"collective-permute|reduce-scatter)\(",
+        hlo,
+    )
+    assert ops, "expected the log all-gathers"
+    assert {op for _, _, op in ops} == {"all-gather"}
+    assert all(int(np.prod([int(d) for d in dims.split(",") if d])) <= 8 for _, dims, _ in ops)
 
 
 def test_padding_never_reaches_the_outputs(six):
@@ -131,9 +98,21 @@ def test_padding_never_reaches_the_outputs(six):
 
 
 def test_padded_run_matches_unsharded(six):
-    _, root, _ = six
+    _, root, runs = six
+    (s1, _), (s4, _) = runs[1], runs[4]
+    # arithmetic-free parts of the state are identical run by run
+    for get in (
+        lambda s: s.seeds.key,
+        lambda s: s.seeds.buffer.size,
+        lambda s: s.seeds.agent.hparams,
+    ):
+        for a, b in zip(jax.tree.leaves(get(s1)), jax.tree.leaves(get(s4)), strict=True):
+            np.testing.assert_array_equal(np.asarray(b)[:6], a)
+    np.testing.assert_array_equal(s4.iteration, s1.iteration)
     one, four = deterministic(lines(root / "d1")), deterministic(lines(root / "d4"))
     assert_same_structure(one, four)
+    for a, b in zip(one, four, strict=True):
+        assert a.get("episodes") == b.get("episodes")
     np.testing.assert_allclose(per_seed(four), per_seed(one), **CLOSE)
     assert not np.allclose(per_seed(four)[::-1], per_seed(one), **CLOSE)
     for k in ("return", "success", "final_distance"):
