@@ -435,10 +435,11 @@ def test_10k_random_steps_have_no_nan():
     dynamics, PID and reward see the same states, and the run costs 5/7 of k_max.
 
     What it covers is the horizon: every env lives through 10 000 steps of auto-resets
-    (hundreds of episodes each: integrator windup, clocks and counters that outlast an
-    episode, reset keys drawn thousands of times). Width is covered elsewhere (1 024
-    envs for 100 steps above; every variant over 1 024 envs), so 128 envs instead of
-    1 024 cost 1/8 of the run time and keep the horizon (run-time bound, ~200 s before)."""
+    (more than 10 episodes each on average, asserted): integrator windup, clocks and
+    counters that outlast an episode, reset keys drawn thousands of times. Width is
+    covered elsewhere (1 024 envs for 100 steps above; every variant over 1 024 envs),
+    so 128 envs instead of 1 024 keep the horizon at 1/8 of the run time (the test is
+    run-time bound: ~200 s at 1 024 envs)."""
     n, steps = 128, 10_000
     params = PARAMS.replace(k_min=5, k_max=5)
 
