@@ -62,8 +62,10 @@ def test_schedule_falls_back_to_traced_gates_when_unaligned():
 
 #: Pairs whose trained policies also fly the evaluation (one per algorithm: the
 #: evaluation program is the same for both loops, so it only checks that the trained
-#: parameters' small differences stay small in closed loop; compiling it costs CI time).
-EVALUATED = {("td3", "amelpred-sto"), ("sac", "none"), ("dqn", "amelpred-sto")}
+#: parameters' small differences stay small in closed loop; compiling it costs CI time,
+#: so the TD3 and SAC pairs are those whose TINY run directories other tests evaluate
+#: anyway: test_export's and test_train's, the same program through the cache).
+EVALUATED = {("td3", "amelpred-sto"), ("sac", "amelpred-det"), ("dqn", "amelpred-sto")}
 
 
 def _trained(run, chunks=TINY_CHUNKS):
