@@ -10,33 +10,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from tiny_runs import tiny_toml
 
 from jaxogn.cli import main as cli
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: A TOML file of the tiny run (tests/tiny_runs.py TINY) for TD3 without a representation.
-TINY_TOML = """
-preset = "smoke"
-num_seeds = 2
-total_steps = 200
-chunk_steps = 100
-learning_starts = 100
-buffer_capacity = 256
-eval_chunks = [2]
-eval_trials = 1
-
-[task]
-targets = [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]]
-episode_time = 3.0
-
-[agent]
-algo = "td3"
-gamma = 0.97
-
-[repr]
-kind = "none"
-"""
+TINY_TOML = tiny_toml((2,))
 
 
 def _printed(capsys, argv) -> dict:

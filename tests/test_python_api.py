@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny_runs import tiny_toml
 
 import jaxogn
 from jaxogn import env
@@ -23,19 +24,7 @@ from jaxogn.task.params import make_task
 
 ROOT = Path(__file__).resolve().parent.parent
 
-TINY_TOML = """
-preset = "smoke"
-num_seeds = 2
-total_steps = 200
-chunk_steps = 100
-learning_starts = 100
-buffer_capacity = 256
-eval_chunks = [1, 2]
-eval_trials = 1
-task = { targets = [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]], episode_time = 3.0 }
-agent = { algo = "td3" }
-repr = { kind = "none" }
-"""
+TINY_TOML = tiny_toml((1, 2))
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny_runs import tiny_toml
 
 from jaxogn.cli import main as cli
 from jaxogn.experiment import tracking
@@ -23,19 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The test extra installs wandb; without it only its part is skipped.
 HAVE_WANDB = importlib.util.find_spec("wandb") is not None
 
-TINY_TOML = """
-preset = "smoke"
-num_seeds = 2
-total_steps = 200
-chunk_steps = 100
-learning_starts = 100
-buffer_capacity = 256
-eval_chunks = [1, 2]
-eval_trials = 1
-task = { targets = [[0.6, 0.0, 1.0], [-0.9, 0.0, 1.0]], episode_time = 3.0 }
-agent = { algo = "td3" }
-repr = { kind = "none" }
-"""
+TINY_TOML = tiny_toml((1, 2))
 
 
 def test_scalars_tag_each_seed_and_the_seed_mean():

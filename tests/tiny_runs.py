@@ -30,6 +30,22 @@ TINY = dict(
 )
 #: Chunks of a ``TINY`` run (``runner.run`` runs this many; ``tiny_training`` may run on).
 TINY_CHUNKS = 2
+
+
+def tiny_toml(eval_chunks=(2,)) -> str:
+    """``TINY`` as a TOML config file (``jaxogn train --config``) of TD3 without a
+    representation at the smoke preset, evaluating after ``eval_chunks``."""
+
+    def value(v) -> str:
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        return json.dumps(list(v) if isinstance(v, tuple) else v)
+
+    run = {**TINY, "eval_chunks": eval_chunks}
+    lines = ['preset = "smoke"', *(f"{k} = {value(v)}" for k, v in run.items())]
+    return "\n".join([*lines, 'agent = { algo = "td3" }', 'repr = { kind = "none" }', ""])
+
+
 #: float32 round-off between programs that vectorise differently.
 CLOSE = dict(rtol=1e-3, atol=1e-3)
 TIMING = ("seconds", "steps_per_s", "updates_per_s")
