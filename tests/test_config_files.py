@@ -16,7 +16,7 @@ from jaxogn.cli import main as cli
 
 ROOT = Path(__file__).resolve().parent.parent
 
-TINY_TOML = tiny_toml((2,))
+TINY_TOML = tiny_toml((2,), agent="gamma = 0.97")
 
 
 def _printed(capsys, argv) -> dict:

@@ -68,9 +68,21 @@ def test_schedule_falls_back_to_traced_gates_when_unaligned():
 EVALUATED = {("td3", "amelpred-sto"), ("sac", "amelpred-det"), ("dqn", "amelpred-sto")}
 
 
+#: Logged fractions of a count (|z| > 0.99 over a batch's features): float32 round-off
+#: can move one feature across the threshold, a step of 1 / (batch x latent), so they
+#: are compared to a few such steps instead of to round-off.
+COUNTS = ("repr_z_saturated",)
+
+
 def _trained(run, chunks=TINY_CHUNKS):
-    """What both loops must agree on: the logs of every chunk and the agent state."""
-    return run.logs[:chunks], run.states[chunks].seeds.agent
+    """What both loops must agree on: the logs of every chunk (but the counts) and the
+    agent state."""
+    logs = [{**log, "losses": _without_counts(log["losses"])} for log in run.logs[:chunks]]
+    return logs, run.states[chunks].seeds.agent
+
+
+def _without_counts(losses: dict) -> dict:
+    return {k: v for k, v in losses.items() if k not in COUNTS}
 
 
 @pytest.mark.slow
@@ -90,6 +102,10 @@ def test_fused_loop_equals_the_reference_loop(algo, rep, tiny_training):
     # evaluation flight can amplify it to centimetres in a single episode, so
     # evaluation compares the means over episodes.
     assert_trees_close(_trained(ref), _trained(fused), 1e-4)
+    for name in COUNTS:
+        for want, got in zip(ref.logs[:TINY_CHUNKS], fused.logs[:TINY_CHUNKS], strict=True):
+            if name in want["losses"]:
+                np.testing.assert_allclose(got["losses"][name], want["losses"][name], atol=1e-3)
     if (algo, rep) in EVALUATED:
         # the reference trainer's evaluation program flies both loops' parameters
         want, got = ref.evaluate(TINY_CHUNKS), ref.trainer.evaluate(fused.states[TINY_CHUNKS])

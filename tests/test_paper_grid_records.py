@@ -85,7 +85,7 @@ def test_regenerated_numbers_are_those_of_the_records(regenerated):
         with np.load(root / method / "eval" / "step_0450000.npz") as d:
             per_seed = d["success"].reshape(SEEDS, -1).mean(1)
         name = re.escape(Method.parse(method).name)
-        row = re.search(rf"^\| {name} \| 450,000 \| ([0-9.]+) ± ([0-9.]+) \|", text, re.M)
+        row = re.search(rf"^\| {name} \| 450 000 \| ([0-9.]+) ± ([0-9.]+) \|", text, re.M)
         assert row, f"no metrics row for {method}"
         assert float(row.group(1)) == pytest.approx(100 * per_seed.mean(), abs=0.05)
         assert float(row.group(2)) == pytest.approx(100 * per_seed.std(), abs=0.05)

@@ -48,7 +48,44 @@ def test_parse_sweep():
         "gamma",
         "repr_min_std",
         "repr_target_sample",
+        "repr_critic_grad",
+        "repr_target_delayed",
+        "repr_separate_samples",
+        "authors_init",
+        "success_truncates",
+        "authors_reward",
+        "authors_success",
+        "still_consecutive",
+        "normalise_obs",
     )
+
+
+def test_parse_arms():
+    assert parse_sweep("base | lr=1e-4 | lr=1e-4;tau=0.01") == [
+        {},
+        {"lr": 1e-4},
+        {"lr": 1e-4, "tau": 0.01},
+    ]
+    for bad, reason in (
+        ("base | base", "twice"),
+        ("base | lr=1e-4,3e-4", "one value per name"),
+        ("base | nope=1", "cannot sweep"),
+        ("base | success_truncates=2", "0 or 1"),
+    ):
+        with pytest.raises(ConfigError, match=reason):
+            parse_sweep(bad)
+
+
+def test_arms_expand_to_labelled_points_and_task_switches_need_ogn():
+    config = make_config("td3", "none", "smoke")
+    points = expand(config, [{}, {"success_truncates": 1.0}, {"authors_init": 1.0}])
+    assert [name for name, _ in points] == ["base", "success_truncates=1.0", "authors_init=1.0"]
+    assert points[0][1] == config
+    assert points[1][1].task == {"success_truncates": True}
+    assert points[2][1].agent.authors_init is True
+    other = make_config("td3", "none", "smoke", env="gymnax:Pendulum-v1")
+    with pytest.raises(ConfigError, match="needs the OGN env"):
+        expand(other, [{}, {"normalise_obs": 0.0}])
 
 
 @pytest.mark.parametrize(

@@ -32,9 +32,10 @@ TINY = dict(
 TINY_CHUNKS = 2
 
 
-def tiny_toml(eval_chunks=(2,)) -> str:
+def tiny_toml(eval_chunks=(2,), agent: str = "") -> str:
     """``TINY`` as a TOML config file (``jaxogn train --config``) of TD3 without a
-    representation at the smoke preset, evaluating after ``eval_chunks``."""
+    representation at the smoke preset, evaluating after ``eval_chunks``; ``agent``:
+    more fields of its agent table (e.g. ``'gamma = 0.97'``)."""
 
     def value(v) -> str:
         if isinstance(v, dict):
@@ -43,7 +44,8 @@ def tiny_toml(eval_chunks=(2,)) -> str:
 
     run = {**TINY, "eval_chunks": eval_chunks}
     lines = ['preset = "smoke"', *(f"{k} = {value(v)}" for k, v in run.items())]
-    return "\n".join([*lines, 'agent = { algo = "td3" }', 'repr = { kind = "none" }', ""])
+    agent_table = ", ".join(['algo = "td3"', *([agent] if agent else [])])
+    return "\n".join([*lines, f"agent = {{ {agent_table} }}", 'repr = { kind = "none" }', ""])
 
 
 #: float32 round-off between programs that vectorise differently.
