@@ -17,7 +17,7 @@
 # its name (td3, sac, dqn, sac-amelpredsto, ...: its record, SEEDS or GRID_SEEDS seeds);
 # arms-sto, arms-td3 (the authors' protocol, one field at a time on the paper's: arms of
 # one compiled sweep each), arms-sto-b128, arms-td3-b128 (batch 128 alone, and the whole
-# authors' protocol); fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
+# authors' protocol), arms-sto-core (six of arms-sto's arms, for a short lease); fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
 # repr_coef x repr_target_sample x repr_min_std); ablation-b128 (repr_coef at batch 128);
 # robustness (the fast runs flown under the other presets and at the stress levels);
 # variants (trained on each, then flown); variant-bench (env cost, expert SR per
@@ -178,6 +178,10 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         ;;
     arms-sto) arms arms-sto td3 amelpred-sto "$ARMS$STO_ARMS" ;;
     arms-td3) arms arms-td3 td3 none "$ARMS" ;;
+    arms-sto-core) # six arms: those most likely to matter, for a short lease
+        arms arms-sto-core td3 amelpred-sto "base | success_truncates=1 | authors_reward=1 \
+| authors_success=1 | $ALL$STO_ALL | repr_critic_grad=0"
+        ;;
     arms-sto-b128) # batch 128 is a shape: its own program
         arms arms-sto-b128 td3 amelpred-sto "base | $ALL$STO_ALL" --protocol authors:batch_size
         ;;
