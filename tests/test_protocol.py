@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from tiny_runs import TINY_CHUNKS, assert_trees_close, tiny_config, train_chunks
 
 from jaxogn import env, protocol
 from jaxogn.agents import make_agent
@@ -433,3 +434,28 @@ def test_paper_first_chunk_is_what_it_was_before_the_protocol_fields():
     np.testing.assert_allclose(got["params_abs_sum"], want["params_abs_sum"], rtol=1e-5)
     for k, v in want["eval"].items():
         np.testing.assert_allclose(got["eval"][k], v, rtol=1e-5, atol=1e-7, err_msg=k)
+
+
+def test_fused_loop_equals_the_reference_loop_over_protocol_arms():
+    """The accelerators' loop over arms whose task switches differ per run (traced)
+    computes what the CPU's reference loop does (the GPU arms' programs)."""
+    config = tiny_config("td3", "amelpred-sto")
+    switches = "success_truncates=1;authors_reward=1;authors_success=1;still_consecutive=1"
+    sweep = [{}, {n: float(v) for n, v in (kv.split("=") for kv in switches.split(";"))}]
+    sweep[1] |= {"normalise_obs": 0.0, "repr_target_delayed": 1.0, "repr_critic_grad": 0.0}
+    runs = []
+    for loop in ("reference", "fused"):
+        trainer = make_train(config, sweep=sweep, loop=loop)
+        assert set(trainer.swept_task_switches) == {
+            "success_truncates",
+            "authors_reward",
+            "authors_success",
+            "still_consecutive",
+            "normalise_obs",
+        }
+        state, logs = train_chunks(trainer, trainer.init(), TINY_CHUNKS)
+        runs.append(jax.device_get((logs, state.seeds.agent)))
+    assert_trees_close(runs[0], runs[1], 1e-4)
+    # the arms differ: the switches reach the env and the agent
+    losses = runs[0][0][-1]["losses"]["critic_loss"]
+    assert not np.allclose(losses[:2], losses[2:])
