@@ -490,8 +490,7 @@ def _check_protocol(cfg: TrainConfig) -> None:
     cap = cfg.eval_max_steps
     if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
         raise ConfigError(f"eval_max_steps must be an integer >= 1 or None, got {cap!r}")
-    if not isinstance(cfg.agent.authors_init, bool):
-        raise ConfigError(f"authors_init must be true or false, got {cfg.agent.authors_init!r}")
+    _check_switches(cfg.agent, "agent")
 
 
 def env_family(env: str) -> tuple[str, str]:
@@ -557,10 +556,17 @@ def check_repr_config(r: ReprConfig) -> ReprConfig:
         raise ConfigError(f"repr tau must be in (0, 1], got {r.tau}")
     if r.coef < 0:
         raise ConfigError(f"representation loss weight (coef) must be >= 0, got {r.coef}")
-    for name in ("target_sample", "critic_grad", "target_delayed", "separate_samples"):
-        if not isinstance(getattr(r, name), bool):
-            raise ConfigError(f"{name} must be true or false, got {getattr(r, name)!r}")
+    _check_switches(r, "repr")
     return r
+
+
+def _check_switches(section_config, section: str) -> None:
+    """The ``BOOLEAN_HPARAMS`` of one config section are bools (``ConfigError``)."""
+    for name in BOOLEAN_HPARAMS:
+        where, field = HPARAMS[name]
+        value = getattr(section_config, field) if where == section else True
+        if not isinstance(value, bool):
+            raise ConfigError(f"{field} must be true or false, got {value!r}")
 
 
 def _check_task(task: dict) -> None:
