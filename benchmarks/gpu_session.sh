@@ -120,7 +120,7 @@ ablate() { # ablate NAME SWEEP [ARGS...]: a TD3-AmelPredSto sweep at the ablatio
 fly() { # fly NAME RUN TASK: RUN (trained on TASK) evaluated on the other presets it can
     # fly (a paper run on wind, moving-target, randomised; a variant run on paper; an
     # obstacles run, whose observation has the ranger, on none) and at its stress levels,
-    # each record RUN/<task or level>.npz.json (results/variants/make_table.py reads them)
+    # each record RUN/<task or level>.npz.json (benchmarks/variants_table.py reads them)
     local name=$1 run=$2 t
     case $3 in
     paper) set -- wind moving-target randomised ;;
@@ -130,7 +130,7 @@ fly() { # fly NAME RUN TASK: RUN (trained on TASK) evaluated on the other preset
     for t in "$@"; do
         step "$name.$t" $CLI eval "$run" --task "$t" --out "$run/$t.npz"
     done
-    step "$name.stress" python results/variants/stress.py "$run"
+    step "$name.stress" python -m benchmarks.variants_stress "$run"
 }
 choose_flags() { # the faster of the two probes' XLA flags, into $S/xla_flags
     python - "$S" <<'EOF'

@@ -4,17 +4,15 @@ export computes the same actions as the JAX agent. No timing assertions."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
 
 from benchmarks import __main__ as suite
-from benchmarks import other_envs, peers, policy_latency, train_throughput
+from benchmarks import other_envs, other_envs_figure, peers, policy_latency, train_throughput
 from benchmarks.common import Budget
 from benchmarks.env_throughput import predict_seconds
 from jaxogn.export import numpy_policy
@@ -243,13 +241,9 @@ def test_other_envs_quick_writes_curves_and_wall_time(tmp_path):
     curve = row["curve"]
     assert curve["step"] == [200, 400] and np.shape(curve["eval_return"]) == (2, 2)
     assert curve["eval_length"] == [[200.0, 200.0]] * 2
-    # the results folder's figure script reads it back: its table's final return is the
-    # mean over seeds of the last evaluation, taken here by hand
-    script = Path(__file__).parents[1] / "results" / "other-envs" / "make_figure.py"
-    spec = importlib.util.spec_from_file_location("make_figure", script)
-    make_figure = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(make_figure)
-    make_figure.main([str(tmp_path)])
+    # the figure script of results/other-envs reads it back: its table's final return is
+    # the mean over seeds of the last evaluation, taken here by hand
+    other_envs_figure.main([str(tmp_path)])
     final = curve["eval_return"][-1]
     row_md = next(x for x in (tmp_path / "table.md").read_text().splitlines() if "AmelPred" in x)
     assert f"{(final[0] + final[1]) / 2:.1f} +/- {abs(final[0] - final[1]) / 2:.1f}" in row_md

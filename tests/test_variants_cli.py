@@ -1,19 +1,19 @@
 """``--task NAME`` at the command line: training and evaluating under a task variant at
 smoke size on the CPU, a paper-task run evaluated under a variant (robustness), and
 one-line exit-2 errors for bad names and incompatible observations, and the
-``results/variants/`` scripts (a stronger level's record, the table's row)."""
+scripts that wrote ``results/variants/`` (``benchmarks.variants_stress``: a stronger
+level's record; ``benchmarks.variants_table``: the table's row)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
 from tiny_runs import TINY
 
+from benchmarks import variants_stress, variants_table
 from jaxogn.cli import grid
 from jaxogn.cli import main as cli
 
@@ -75,30 +75,19 @@ def test_grid_rejects_a_bad_task_name(capsys):
     assert "invalid choice: 'gale'" in capsys.readouterr().err
 
 
-def _results_script(name: str):
-    """``results/variants/<name>.py`` as a module."""
-    path = Path(__file__).parent.parent / "results" / "variants" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"variants_{name}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_a_stronger_level_is_evaluated_and_tabled(paper_run, monkeypatch):
-    stress, make_table = _results_script("stress"), _results_script("make_table")
     level = {"wind-1.0-1.5": {"wind": {"speed": (1.0, 1.5)}}}
-    monkeypatch.setitem(stress.LEVELS, (), level)
-    assert stress.main(paper_run) == 0
+    monkeypatch.setitem(variants_stress.LEVELS, (), level)
+    assert variants_stress.main(paper_run) == 0
     record = json.loads((paper_run / "wind-1.0-1.5.npz.json").read_text())
     sr = np.asarray(record["sr"])
     assert sr.shape == (TINY["num_seeds"],) and np.all((sr >= 0) & (sr <= 1))
-    rows = make_table.table(paper_run.parent).splitlines()
+    rows = variants_table.table(paper_run.parent).splitlines()
     row = next(r for r in rows if "| wind-1.0-1.5 |" in r)
     assert row.startswith(f"| TD3 | paper | wind-1.0-1.5 | {sr.mean():.3f} [")
 
 
 def test_stress_without_levels_for_the_task_exits_2(paper_run, monkeypatch, capsys):
-    stress = _results_script("stress")
-    monkeypatch.delitem(stress.LEVELS, ())
-    code = stress.main(paper_run)
+    monkeypatch.delitem(variants_stress.LEVELS, ())
+    code = variants_stress.main(paper_run)
     _one_line_exit_2(capsys, code, "no stronger levels for a run trained on ()")

@@ -1,20 +1,22 @@
 """The AmelPredSto ablation's tables and figure, from the checked-in sweep records.
 
-    python results/findings/make_sto_ablation.py     # writes sto_ablation.{csv,png}
-                                                     # and sto_ablation_b128.csv
+    python -m benchmarks.sto_ablation [FINDINGS]   # writes FINDINGS/sto_ablation.{csv,png}
+                                                   # and FINDINGS/sto_ablation_b128.csv
 
-Reads ``sto-ablation/<point>/metrics.jsonl`` (one ``jaxogn train --sweep`` run: TD3-
-AmelPredSto, paper preset, 10 seeds per point, 90 000 steps, evaluations after chunks 5
-and 10) and, for reference, the vanilla TD3 record ``results/paper-grid/td3`` (5 seeds);
-and ``sto-ablation-b128/<point>/`` (the same method at batch 128, repr_coef 1 and 0),
-set against the batch-256 points with the same targets and sigma floor at the
-evaluation steps both have.
+``FINDINGS`` defaults to the checkout's ``results/findings``. Reads
+``sto-ablation/<point>/`` (one ``jaxogn train --sweep`` run: TD3-AmelPredSto, paper
+preset, 10 seeds per point, 90 000 steps, evaluations after chunks 5 and 10; each
+point's values are its ``config.json``'s ``sweep`` field) and, for reference, the
+vanilla TD3 record ``results/paper-grid/td3`` (5 seeds); and ``sto-ablation-b128/<point>/``
+(the same method at batch 128, repr_coef 1 and 0), set against the batch-256 points
+with the same targets and sigma floor at the evaluation steps both have.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -25,10 +27,7 @@ import numpy as np  # noqa: E402
 
 from jaxogn.analysis.stats import mean_interval  # noqa: E402
 
-HERE = Path(__file__).parent
-SWEEP = HERE / "sto-ablation"
-B128 = HERE / "sto-ablation-b128"
-TD3 = HERE.parents[0] / "paper-grid" / "td3"
+RESULTS = Path(__file__).parents[1] / "results"
 DIAGNOSTICS = ("repr_sigma_min", "repr_kl", "repr_z_saturated", "critic_loss")
 
 
@@ -36,8 +35,16 @@ def records(run: Path) -> list[dict]:
     return [json.loads(line) for line in (run / "metrics.jsonl").open()]
 
 
-def point_values(name: str) -> dict[str, float]:
-    return dict(part.split("=") for part in name.split(","))
+def point_values(run: Path) -> dict[str, str]:
+    """The sweep point's values (name -> value as written), from its ``config.json``."""
+    sweep = json.loads((run / "config.json").read_text())["sweep"]
+    return dict(part.split("=") for part in sweep.split(","))
+
+
+def find_point(folder: Path, **values: str) -> Path:
+    """The point of the sweep in ``folder`` with these values."""
+    (run,) = (p for p in folder.iterdir() if p.is_dir() and point_values(p) == values)
+    return run
 
 
 def grad_ratio(losses: dict) -> float:
@@ -84,7 +91,7 @@ def eval_sr(run: Path) -> dict[int, np.ndarray]:
     return {r["step"]: np.asarray(r["sr"]) for r in records(run) if r["kind"] == "eval"}
 
 
-def batch_rows() -> list[dict]:
+def batch_rows(sweep: Path, b128: Path) -> list[dict]:
     """Batch 128 against 256 (sampled targets, sigma floor 1e-5) per repr_coef: SR with
     its 95 % interval at every evaluation step the two runs share, and the KL, min sigma
     and encoder gradient ratio (KL's over the critic's) of the chunk ending at the last
@@ -92,8 +99,8 @@ def batch_rows() -> list[dict]:
     rows = []
     for coef in ("1.0", "0.0"):
         runs = {
-            128: B128 / f"repr_coef={coef}",
-            256: SWEEP / f"repr_coef={coef},repr_target_sample=1.0,repr_min_std=1e-05",
+            128: find_point(b128, repr_coef=coef),
+            256: find_point(sweep, repr_coef=coef, repr_target_sample="1.0", repr_min_std="1e-05"),
         }
         srs = {b: eval_sr(run) for b, run in runs.items()}
         steps = sorted(set(srs[128]) & set(srs[256]))
@@ -114,14 +121,17 @@ def batch_rows() -> list[dict]:
     return rows
 
 
-def main() -> None:
-    points = {p.name: summarise(p) for p in sorted(SWEEP.iterdir()) if p.is_dir()}
-    td3 = summarise(TD3) if TD3.exists() else None
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    findings = Path(argv[0]) if argv else RESULTS / "findings"
+    sweep, b128 = findings / "sto-ablation", findings / "sto-ablation-b128"
+    td3_run = findings.parent / "paper-grid" / "td3"
+    points = {p: summarise(p) for p in sorted(sweep.iterdir()) if p.is_dir()}
+    td3 = summarise(td3_run) if td3_run.exists() else None
     rows = []
-    for name, s in sorted(points.items(), key=lambda kv: -kv[1]["sr_90k"]):
-        v = point_values(name)
-        rows.append({**v, **{k: x for k, x in s.items() if k != "curves"}})
-    write_csv(HERE / "sto_ablation.csv", rows)
+    for run, s in sorted(points.items(), key=lambda kv: -kv[1]["sr_90k"]):
+        rows.append({**point_values(run), **{k: x for k, x in s.items() if k != "curves"}})
+    write_csv(findings / "sto_ablation.csv", rows)
 
     fig, axes = plt.subplots(1, 4, figsize=(17, 3.8))
     labels = [
@@ -145,8 +155,8 @@ def main() -> None:
         ("min sigma of the Sto encoder", "KL (the Sto loss)", "fraction of |z| > 0.99"),
         strict=True,
     ):
-        for name, s in points.items():
-            v = point_values(name)
+        for run, s in points.items():
+            v = point_values(run)
             if float(v["repr_target_sample"]) != 1.0:
                 continue
             style = "-" if float(v["repr_coef"]) else ":"
@@ -162,9 +172,9 @@ def main() -> None:
             ax.set_yscale("log")
     axes[1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(HERE / "sto_ablation.png", dpi=120)
-    if B128.exists():
-        write_csv(HERE / "sto_ablation_b128.csv", batch_rows())
+    fig.savefig(findings / "sto_ablation.png", dpi=120)
+    if b128.exists():
+        write_csv(findings / "sto_ablation_b128.csv", batch_rows(sweep, b128))
 
 
 if __name__ == "__main__":

@@ -1,11 +1,11 @@
 """The variants' table: policies evaluated under each task variant.
 
-    python results/variants/make_table.py DIR    # writes DIR/table.md
+    python -m benchmarks.variants_table DIR    # writes DIR/table.md
 
 ``DIR`` holds one folder per training run: its ``config.json`` and ``metrics.jsonl``
 (the last evaluation, on the task it was trained on, is one row) and, for a run
 evaluated under other variants as ``jaxogn eval RUN --task NAME --out RUN/NAME.npz``
-leaves it (or ``stress.py``, for its stronger levels), each ``NAME.npz.json`` (the
+leaves it (or ``benchmarks.variants_stress``, for its stronger levels), each ``NAME.npz.json`` (the
 evaluation record: per-seed SR, SPL and DTS), the presets first.
 """
 

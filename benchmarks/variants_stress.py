@@ -5,13 +5,13 @@ randomisation), an obstacles run among more and wider cylinders; a paper-task ru
 under each part of the preset randomisation alone (the dynamics, the observation noise,
 the action latency), to tell which part moves its success.
 
-    python results/variants/stress.py RUN     # writes RUN/<level>.npz.json per level
+    python -m benchmarks.variants_stress RUN     # writes RUN/<level>.npz.json per level
 
 Each level is a dict of variant fields (the presets' fields with a wider range) that
 replaces the run's own (its other task overrides stay, as ``with_variants`` keeps them);
 the run's latest checkpoint is evaluated with its protocol (its targets x its trials),
 as ``jaxogn eval RUN --task NAME`` does for a preset, and the evaluation record is
-written beside the run's other records, for ``make_table.py``.
+written beside the run's other records, for ``benchmarks.variants_table``.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def main(run: Path) -> int:
             (run / f"{name}.npz.json").write_text(json.dumps(record) + "\n")
             print(f"{name}: SR {sum(record['sr']) / len(record['sr']):.3f}", flush=True)
     except (ConfigError, RunDirError, FileNotFoundError) as e:
-        print(f"stress.py: error: {e}", file=sys.stderr)
+        print(f"variants_stress: error: {e}", file=sys.stderr)
         return 2
     return 0
 

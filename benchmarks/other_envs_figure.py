@@ -1,7 +1,9 @@
 """Learning curves of the other-env runs, from the checked-in JSON of
 ``benchmarks/other_envs.py``.
 
-    python results/other-envs/make_figure.py DIR    # writes DIR/curves.png and DIR/table.md
+    python -m benchmarks.other_envs_figure DIR    # writes DIR/curves.png and DIR/table.md
+
+(``results/other-envs/inverted_pendulum-cpu/`` was drawn this way.)
 
 Reads every ``DIR/*.json`` (one file per method, or one file holding several); per
 method, the deterministic policy's evaluation return after each chunk (mean over seeds,
