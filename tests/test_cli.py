@@ -211,3 +211,45 @@ def test_ctrl_c_during_compilation_answers_at_once(tmp_path):
     line = err.strip().splitlines()[-1]
     assert "no checkpoint yet" in line and line.endswith("--resume"), line
     assert _chunks(out) == []
+
+
+# ---- jaxogn bench: the checkout's benchmarks/, loaded from its folder -------------------------
+@pytest.fixture
+def benchmarks_modules():
+    """The ``benchmarks`` modules imported so far, put back after the test."""
+    saved = {n: m for n, m in sys.modules.items() if n.split(".")[0] == "benchmarks"}
+    yield
+    for name in [n for n in sys.modules if n.split(".")[0] == "benchmarks"]:
+        del sys.modules[name]
+    sys.modules.update(saved)
+
+
+def test_bench_loads_the_checkouts_benchmarks_without_touching_sys_path(
+    tmp_path, monkeypatch, capsys, benchmarks_modules
+):
+    folder = tmp_path / "benchmarks"
+    folder.mkdir()
+    (folder / "__init__.py").write_text("")
+    (folder / "helper.py").write_text("VALUE = 7\n")
+    (folder / "__main__.py").write_text(
+        "from benchmarks.helper import VALUE\n\n\ndef main(argv, prog=None):\n"
+        "    print(prog, VALUE, argv)\n    return 0\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    path = list(sys.path)
+    assert cli.main(["bench", "--quick"]) == 0
+    assert capsys.readouterr().out == "jaxogn bench 7 ['--quick']\n"
+    assert sys.path == path
+    assert Path(sys.modules["benchmarks"].__file__).parent == folder
+
+
+def test_bench_outside_a_checkout_says_so_in_one_line(
+    tmp_path, monkeypatch, capsys, benchmarks_modules
+):
+    import jaxogn
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(jaxogn, "__file__", str(tmp_path / "site" / "jaxogn" / "__init__.py"))
+    assert cli.main(["bench", "--quick"]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "not in the wheel" in err and "pip install -e ." in err

@@ -275,7 +275,7 @@ DELEGATED = {
     "report": "write statistics, figures and report.md from run directories",
     "cost": "print the complexity table (parameters and MACs) of every method",
     "render": "replay an evaluated flight through MuJoCo's renderer",
-    "bench": "run the benchmark suite (jaxogn bench, from a repository checkout)",
+    "bench": "run the benchmark suite (jaxogn bench, from a source checkout)",
 }
 
 
@@ -296,18 +296,38 @@ def _delegated_main(name: str):
 
 
 def _benchmarks_main():
-    """The benchmark suite of the repository checkout (not part of the package)."""
-    import importlib
+    """The ``benchmarks.__main__`` module of a source checkout, loaded from its folder.
 
-    if Path("benchmarks", "__main__.py").exists():
-        sys.path.insert(0, str(Path.cwd()))  # the console script's path lacks the checkout
-    try:
-        return importlib.import_module("benchmarks.__main__")
-    except ModuleNotFoundError as e:
+    The benchmarks are a checkout's tool, not part of the wheel (they compare against
+    Stable-Baselines3 and crazyflow and write into the repository), so ``jaxogn bench``
+    looks for ``benchmarks/`` in the working directory, then beside the ``jaxogn``
+    package (an editable install of a checkout), and loads it as the package
+    ``benchmarks`` from that folder; ``sys.path`` is left as it is."""
+    import importlib
+    import importlib.util
+
+    import jaxogn
+
+    roots = (Path.cwd(), Path(jaxogn.__file__).resolve().parents[1])
+    folder = next(
+        (r / "benchmarks" for r in roots if (r / "benchmarks" / "__main__.py").is_file()), None
+    )
+    if folder is None:
         raise UsageError(
-            "jaxogn bench needs the repository's benchmarks/ folder: run it "
-            "from a checkout of jaxogn (or python -m benchmarks)"
-        ) from e
+            "jaxogn bench runs the benchmarks/ folder of a jaxogn source checkout (it is not "
+            "in the wheel): run it from a checkout, or install one with pip install -e ."
+        )
+    loaded = getattr(sys.modules.get("benchmarks"), "__file__", None)
+    if loaded is None or Path(loaded).resolve().parent != folder.resolve():
+        for name in [n for n in sys.modules if n == "benchmarks" or n.startswith("benchmarks.")]:
+            del sys.modules[name]  # another folder's benchmarks (or none): load this one
+        spec = importlib.util.spec_from_file_location(
+            "benchmarks", folder / "__init__.py", submodule_search_locations=[str(folder)]
+        )
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["benchmarks"] = module
+        spec.loader.exec_module(module)
+    return importlib.import_module("benchmarks.__main__")
 
 
 def main(argv: list[str] | None = None) -> int:
