@@ -1,1 +1,2 @@
-"""Benchmark scripts (spec: shared/spec/benchmarks.md); results go to BENCHMARKS.md."""
+"""Benchmark scripts and the scripts that turn checked-in records into tables and
+figures (see README.md); what they measure and the latest numbers are in BENCHMARKS.md."""

@@ -1,6 +1,8 @@
 """Helpers shared by the benchmark scripts: machine/version/commit info, timing of jitted
 functions (compile time apart, warm-up, median of repeats), markdown tables and JSON
-output. Spec: ``shared/spec/benchmarks.md``."""
+output: every script prints a table and writes JSON with the machine (device, jax
+version, commit), its configuration and the numbers, so that runs on different machines
+can be set side by side."""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ def format_duration(seconds: float) -> str:
 
 
 #: Env steps per second of all 5 seeds of the paper preset on the 2-core development
-#: CPU (BENCHMARKS.md, "Development CPU", 2026-12-13), by method, else by algorithm.
+#: CPU (BENCHMARKS.md, "Training throughput", 2026-12-13), by method, else by algorithm.
 CPU_RATES = {
     "TD3": 50.0,
     "TD3-AmelPredSto": 64.0,
