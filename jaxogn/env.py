@@ -9,9 +9,12 @@ random reaction time). Under ``vmap`` a variable ``k`` costs the maximum anyway,
 the step always runs ``k_max`` periods and masks the ones past ``k`` to no-ops; on
 accelerators the 16 physics steps of a period are unrolled so that XLA fuses them.
 
-Each physics step runs the firmware PID (``pid``), the motor lag (``vehicle``) and the
-rigid body of the selected backend: ``analytic`` (``dynamics``, pure JAX, default)
-or ``mjx`` (MuJoCo XLA, ``mjx_backend``).
+Each physics step runs the firmware PID, the motor lag and the rigid body of the
+selected backend: ``analytic`` (default) or ``mjx`` (MuJoCo XLA, ``mjx_backend``). The
+physics is ``jaxogn.sim.physics`` (component form), run by one of two executors
+(``EnvParams.rollout``): a ``lax`` loop in plain JAX (the reference, differentiable)
+or one Pallas kernel per agent step (``jaxogn.sim.pallas_kernel``); the functions
+here pack the vector state into components and back.
 
 Task variants (wind, moving targets, obstacles, domain randomisation) are fields of
 ``TaskParams`` (``jaxogn.task.variants``), off by default; their per-episode draws are
@@ -27,16 +30,18 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxogn import pid
 from jaxogn.config import BACKENDS
-from jaxogn.pid import PIDParams, PIDState, pid_reset, pid_step
-from jaxogn.sim.dynamics import RigidBody, analytic_step, hovering_body, quat_to_euler
-from jaxogn.sim.vehicle import VehicleParams, motor_lag, pwm_to_thrust
+from jaxogn.pid import PIDParams, PIDState, pid_reset
+from jaxogn.sim import dynamics, pallas_kernel, physics
+from jaxogn.sim.dynamics import RigidBody, hovering_body, quat_to_euler
+from jaxogn.sim.physics import split, stack
+from jaxogn.sim.vehicle import VehicleParams
 from jaxogn.task import variants
 from jaxogn.task.params import (
     NUM_DISCRETE_ACTIONS,
     TaskParams,
     action_to_command,
-    constrain_command,
 )
 from jaxogn.task.reward import authors_shaping, reward_terms
 from jaxogn.task.sensors import OBS_DIMS, observe, safe_norm
@@ -79,9 +84,10 @@ class EnvParams:
             runs ~2.5x faster (measured on a 2-core CPU, 1 024 envs).
         unroll_periods: also unroll the ``k_max`` control periods of an agent step
             (static; straight-line code for the whole step, no while loop).
-        rollout: 'jax' (default) or 'pallas': run ``hold_action`` as one Pallas kernel
-            per agent step (``jaxogn.pallas_rollout``; analytic backend, concrete
-            params, no gradients) (static).
+        rollout: the executor of the physics (static): 'jax' (default; a ``lax``
+            loop, differentiable) or 'pallas' (one Pallas kernel per agent step,
+            ``jaxogn.sim.pallas_kernel``; analytic backend, every task variant, no
+            gradients).
     """
 
     vehicle: VehicleParams = VehicleParams()
@@ -112,11 +118,6 @@ class EnvParams:
         require_choice("rollout", self.rollout, ROLLOUTS)
         if self.rollout == "pallas" and self.backend != "analytic":
             raise ValueError(f"rollout 'pallas' needs backend 'analytic', got {self.backend!r}")
-        if self.rollout == "pallas" and self.task.changes_physics:
-            raise ValueError(
-                "rollout 'pallas' bakes the vehicle into its kernel; the wind and "
-                "randomisation variants need rollout 'jax'"
-            )
         rand = self.task.randomisation
         latency = None if rand is None else concrete(rand.latency)
         if latency is not None and latency[1] >= self.k_min:
@@ -179,73 +180,116 @@ class EnvState:
     variant: variants.VariantState = variants.VariantState()
 
 
-def _rigid_body_step(params: EnvParams):
-    if params.backend == "mjx":
-        from jaxogn.sim.mjx_backend import mjx_step
+def sim_components(sim: SimState) -> physics.Sim:
+    """The state's vectors (leaves of shape B + (n,)) as component tuples of shape B."""
+    return physics.Sim(
+        body=dynamics.components(sim.body),
+        motor=split(sim.motor, 4),
+        pid=pid.controller_components(sim.pid),
+    )
 
-        return mjx_step
-    return analytic_step
+
+def sim_vectors(sim: physics.Sim) -> SimState:
+    """Inverse of ``sim_components``."""
+    return SimState(
+        body=dynamics.vectors(sim.body),
+        motor=stack(sim.motor),
+        pid=pid.controller_vectors(sim.pid),
+    )
+
+
+def physics_params(params: EnvParams) -> physics.Params:
+    """What the physics reads of ``params``."""
+    task = params.task
+    return physics.Params(
+        vehicle=params.vehicle,
+        pid=params.pid,
+        dt=params.dt,
+        area_low=task.area_low,
+        area_high=task.area_high,
+        constrain=task.constrain_actions,
+    )
+
+
+def schedule(params: EnvParams) -> physics.Schedule:
+    """The static loop structure of an agent step (``EnvParams.unroll`` resolved)."""
+    unroll = jax.default_backend() != "cpu" if params.unroll is None else params.unroll
+    return physics.Schedule(
+        params.substeps, params.k_min, params.k_max, unroll, params.unroll_periods
+    )
+
+
+def _mjx_rigid_step(vehicle, body: physics.Body, thrust, dt, wind=None) -> physics.Body:
+    """``mjx_backend.mjx_step`` with ``physics.rigid_body_step``'s signature."""
+    from jaxogn.sim.mjx_backend import mjx_step
+
+    wind = None if wind is None else stack(wind)
+    new = mjx_step(vehicle, dynamics.vectors(body), stack(thrust), dt, wind)
+    return dynamics.components(new)
+
+
+def _rigid_body_step(params: EnvParams):
+    return _mjx_rigid_step if params.backend == "mjx" else physics.rigid_body_step
+
+
+def _components(vector, n):
+    return None if vector is None else split(jnp.asarray(vector), n)
 
 
 def physics_step(params: EnvParams, sim: SimState, command, wind=None) -> SimState:
     """One 2 ms physics step: PID tick, motor lag, rigid-body integration in ``wind``
     (3,) world m/s (``None``: still air)."""
-    pid, pwm = pid_step(params.pid, sim.pid, command, sim.body, params.dt)
-    motor = motor_lag(params.vehicle, sim.motor, pwm_to_thrust(params.vehicle, pwm), params.dt)
-    body = _rigid_body_step(params)(params.vehicle, sim.body, motor, params.dt, wind)
-    return SimState(body=body, motor=motor, pid=pid)
+    new = physics.physics_step(
+        physics_params(params),
+        sim_components(sim),
+        split(command, 4),
+        _components(wind, 3),
+        _rigid_body_step(params),
+    )
+    return sim_vectors(new)
 
 
 def control_period(params: EnvParams, sim: SimState, command, wind=None) -> SimState:
-    """One 32 ms control period: the area constraint, then ``substeps`` unrolled
-    physics steps with the (constrained) command held (unrolled or looped, see
-    ``EnvParams.unroll``)."""
-    yaw = quat_to_euler(sim.body.quat)[2]
-    command = constrain_command(params.task, command, sim.body.pos, yaw)
-    unroll = jax.default_backend() != "cpu" if params.unroll is None else params.unroll
-    if unroll:
-        for _ in range(params.substeps):
-            sim = physics_step(params, sim, command, wind)
-        return sim
-    return jax.lax.fori_loop(
-        0, params.substeps, lambda _, s: physics_step(params, s, command, wind), sim
+    """One 32 ms control period: the area constraint, then ``substeps`` physics steps
+    with the (constrained) command held (unrolled or looped, see ``EnvParams.unroll``)."""
+    new = physics.control_period(
+        physics_params(params),
+        sim_components(sim),
+        split(command, 4),
+        params.substeps,
+        schedule(params).unroll,
+        _components(wind, 3),
+        _rigid_body_step(params),
     )
+    return sim_vectors(new)
 
 
 def hold_action(
     params: EnvParams, sim: SimState, command, k, wind=None, latency=None, previous=None
 ) -> SimState:
-    """Hold ``command`` for ``k`` control periods (``k_max`` run, the rest masked).
+    """Hold ``command`` (4,) for ``k`` control periods (``k_max`` run, the rest masked)
+    with the executor of ``params.rollout``.
 
     Args:
+        sim: state, leaves of leading batch shape B (B = () for one env).
+        k: int32 of B, control periods (``k_min <= k <= k_max``).
         wind: (3,) world m/s the drag sees (``None``: still air).
         latency, previous: with a latency (int32 control periods), ``previous`` (4,)
             is held for the first ``latency`` periods (``None``: no latency).
     """
+    args = (
+        physics_params(params),
+        schedule(params),
+        sim_components(sim),
+        split(jnp.asarray(command), 4),
+        k,
+        _components(wind, 3),
+        latency,
+        _components(previous, 4),
+    )
     if params.rollout == "pallas":
-        from jaxogn.pallas_rollout import hold_action_pallas
-
-        return hold_action_pallas(params, sim, command, k)
-    unroll = params.k_max if params.unroll_periods else 1
-
-    def command_at(j):
-        return command if latency is None else jnp.where(j < latency, previous, command)
-
-    if params.k_min == params.k_max:
-        return jax.lax.fori_loop(
-            0,
-            params.k_max,
-            lambda j, s: control_period(params, s, command_at(j), wind),
-            sim,
-            unroll=unroll,
-        )
-
-    def period(s, j):
-        new = control_period(params, s, command_at(j), wind)
-        return jax.tree.map(lambda n, o: jnp.where(j < k, n, o), new, s), None
-
-    sim, _ = jax.lax.scan(period, sim, jnp.arange(params.k_max), unroll=unroll)
-    return sim
+        return sim_vectors(pallas_kernel.hold_action(*args))
+    return sim_vectors(physics.hold_action(*args, rigid_step=_rigid_body_step(params)))
 
 
 def initial_sim(params: EnvParams) -> SimState:

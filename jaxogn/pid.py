@@ -9,6 +9,9 @@ Setpoint (``command``, shape (4,)): body-frame (yaw-aligned) ``vx, vy`` in m/s, 
 ``vz`` in m/s and yaw rate in rad/s. The altitude setpoint integrates ``vz`` every
 physics step; the yaw setpoint integrates the yaw rate every physics step.
 
+The controller's maths is ``jaxogn.sim.physics`` (``pid_step``, component form); this
+module holds its parameters and memory as vectors and packs them into components.
+
 Sign conventions (ours, see ``dynamics``): a positive pitch setpoint lowers the nose
 and accelerates forward; a negative roll setpoint lowers the left side and
 accelerates left; a positive yaw output spins the CW motors M1, M3 faster, which
@@ -17,12 +20,12 @@ turns the body counter-clockwise.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxogn.sim.dynamics import RigidBody, quat_to_euler
-from jaxogn.sim.vehicle import PWM_MAX
+from jaxogn.sim import physics
+from jaxogn.sim.dynamics import RigidBody, components
+from jaxogn.sim.physics import split, stack, wrap_deg
 from jaxogn.validation import require_nonnegative, require_positive
 
 INT16_MAX = 32767.0
@@ -117,47 +120,74 @@ class PIDState:
     tick: jnp.ndarray
 
 
-def wrap_deg(angle):
-    """Wrap degrees to [-180, 180)."""
-    return (angle + 180.0) % 360.0 - 180.0
+__all__ = [
+    "Gains",
+    "LoopState",
+    "PIDParams",
+    "PIDState",
+    "controller_components",
+    "controller_vectors",
+    "mix",
+    "pid_reset",
+    "pid_step",
+    "wrap_deg",
+]
+
+#: Loops that hold a pair of loops: (vx, vy) body velocity, (roll, pitch) angle and rate.
+PAIR_LOOPS = ("vel_xy", "att_rp", "rate_rp")
+SINGLE_LOOPS = ("pos_z", "vel_z", "att_yaw", "rate_yaw")
 
 
-def _measure(body: RigidBody) -> dict:
-    """Quantities the loops read, in firmware units."""
-    roll, pitch, yaw = jnp.rad2deg(quat_to_euler(body.quat))
-    c, s = jnp.cos(jnp.deg2rad(yaw)), jnp.sin(jnp.deg2rad(yaw))
-    vx, vy, vz = body.vel
-    return {
-        "z": body.pos[2],
-        "vel_xy": jnp.stack([c * vx + s * vy, -s * vx + c * vy]),
-        "vz": vz,
-        "att_rp": jnp.stack([roll, pitch]),
-        "yaw": yaw,
-        "rate_rp": jnp.rad2deg(body.omega[:2]),
-        "rate_yaw": jnp.rad2deg(body.omega[2]),
-    }
+def controller_components(state: PIDState) -> physics.Controller:
+    """The memory's vectors (leaves of shape B + (2,)) as component tuples of shape B."""
+
+    def loop(name):
+        s = getattr(state, name)
+        if name in PAIR_LOOPS:
+            return physics.Loop(split(s.integ, 2), split(s.prev, 2))
+        return physics.Loop(s.integ, s.prev)
+
+    return physics.Controller(
+        **{name: loop(name) for name in PAIR_LOOPS + SINGLE_LOOPS},
+        att_sp=split(state.att_sp, 2),
+        thrust=state.thrust,
+        z_sp=state.z_sp,
+        yaw_sp=state.yaw_sp,
+        tick=state.tick,
+    )
 
 
-def _loop(gains: Gains, state: LoopState, error, measured, dt, meas_delta=None):
-    """One PID update; derivative on the measurement, integral and output clamped."""
-    integ = jnp.clip(state.integ + error * dt, -gains.i_limit, gains.i_limit)
-    delta = measured - state.prev if meas_delta is None else meas_delta
-    out = gains.kp * error + gains.ki * integ - gains.kd * delta / dt
-    return jnp.clip(out, -gains.out_limit, gains.out_limit), LoopState(integ, measured)
+def controller_vectors(c: physics.Controller) -> PIDState:
+    """Inverse of ``controller_components``."""
+
+    def loop(name):
+        s = getattr(c, name)
+        if name in PAIR_LOOPS:
+            return LoopState(stack(s.integ), stack(s.prev))
+        return LoopState(s.integ, s.prev)
+
+    return PIDState(
+        **{name: loop(name) for name in PAIR_LOOPS + SINGLE_LOOPS},
+        att_sp=stack(c.att_sp),
+        thrust=c.thrust,
+        z_sp=c.z_sp,
+        yaw_sp=c.yaw_sp,
+        tick=c.tick,
+    )
 
 
 def pid_reset(params: PIDParams, body: RigidBody) -> PIDState:
     """Fresh controller state for a vehicle in ``body`` (integrals zero, setpoints held
     at the current altitude and heading)."""
-    m = _measure(body)
+    m = physics.measure(components(body))
     zero, zero2 = jnp.zeros(()), jnp.zeros(2)
     return PIDState(
         pos_z=LoopState(zero, m["z"]),
-        vel_xy=LoopState(zero2, m["vel_xy"]),
+        vel_xy=LoopState(zero2, stack(m["vel_xy"])),
         vel_z=LoopState(zero, m["vz"]),
-        att_rp=LoopState(zero2, m["att_rp"]),
+        att_rp=LoopState(zero2, stack(m["att_rp"])),
         att_yaw=LoopState(zero, m["yaw"]),
-        rate_rp=LoopState(zero2, m["rate_rp"]),
+        rate_rp=LoopState(zero2, stack(m["rate_rp"])),
         rate_yaw=LoopState(zero, m["rate_yaw"]),
         att_sp=zero2,
         thrust=jnp.asarray(params.thrust_base, jnp.float32),
@@ -167,37 +197,14 @@ def pid_reset(params: PIDParams, body: RigidBody) -> PIDState:
     )
 
 
-def _outer(params: PIDParams, state: PIDState, command, m, dt_outer):
-    """The 100 Hz position/velocity loops: (att_sp (2,), thrust, loop states)."""
-    vz_sp, pos_z = _loop(params.pos_z, state.pos_z, state.z_sp - m["z"], m["z"], dt_outer)
-    vxy, vel_xy = _loop(
-        params.vel_xy, state.vel_xy, command[:2] - m["vel_xy"], m["vel_xy"], dt_outer
-    )
-    att_sp = jnp.clip(jnp.stack([-vxy[1], vxy[0]]), -params.rp_limit, params.rp_limit)
-    raw, vel_z = _loop(params.vel_z, state.vel_z, vz_sp - m["vz"], m["vz"], dt_outer)
-    thrust = jnp.clip(
-        jnp.maximum(raw * params.thrust_scale + params.thrust_base, params.thrust_min), 0.0, PWM_MAX
-    )
-    return att_sp, thrust, pos_z, vel_xy, vel_z
-
-
 def mix(thrust, roll, pitch, yaw) -> jnp.ndarray:
-    """Legacy quad-X mixing of PWM-unit commands into four motor PWMs (4,).
-
-    ``roll`` > 0 lowers the right side, ``pitch`` > 0 lowers the nose, ``yaw`` > 0
-    turns counter-clockwise. Saturation above 65535 is taken off all four motors.
-    """
-    r, p = roll / 2.0, -pitch / 2.0
-    motors = jnp.stack(
-        [thrust - r + p + yaw, thrust - r - p - yaw, thrust + r - p + yaw, thrust + r + p - yaw]
-    )
-    peak = jnp.maximum(jnp.maximum(motors[0], motors[1]), jnp.maximum(motors[2], motors[3]))
-    motors = motors - jnp.maximum(peak - PWM_MAX, 0.0)
-    return jnp.clip(motors, 0.0, PWM_MAX)
+    """Legacy quad-X mixing of PWM-unit commands into four motor PWMs (4,)
+    (``physics.mix``)."""
+    return stack(physics.mix(thrust, roll, pitch, yaw))
 
 
 def pid_step(params: PIDParams, state: PIDState, command, body: RigidBody, dt):
-    """One 500 Hz controller tick.
+    """One 500 Hz controller tick (``physics.pid_step``).
 
     Args:
         params: gains.  state: controller memory.
@@ -207,46 +214,7 @@ def pid_step(params: PIDParams, state: PIDState, command, body: RigidBody, dt):
     Returns:
         (new state, motor PWM commands (4,) in [0, 65535]).
     """
-    m = _measure(body)
-    z_sp = state.z_sp + command[2] * dt
-    state = state.replace(z_sp=z_sp)
-    do_outer = state.tick % params.outer_every == 0
-    outer = _outer(params, state, command, m, dt * params.outer_every)
-    held = (state.att_sp, state.thrust, state.pos_z, state.vel_xy, state.vel_z)
-    att_sp, thrust, pos_z, vel_xy, vel_z = jax.tree.map(
-        lambda new, old: jnp.where(do_outer, new, old), outer, held
+    new, pwm = physics.pid_step(
+        params, controller_components(state), split(command, 4), components(body), dt
     )
-
-    yaw_sp = wrap_deg(state.yaw_sp + jnp.rad2deg(command[3]) * dt)
-    rate_sp_rp, att_rp = _loop(params.att_rp, state.att_rp, att_sp - m["att_rp"], m["att_rp"], dt)
-    yaw_err = wrap_deg(yaw_sp - m["yaw"])
-    rate_sp_yaw, att_yaw = _loop(
-        params.att_yaw,
-        state.att_yaw,
-        yaw_err,
-        m["yaw"],
-        dt,
-        wrap_deg(m["yaw"] - state.att_yaw.prev),
-    )
-    out_rp, rate_rp = _loop(
-        params.rate_rp, state.rate_rp, rate_sp_rp - m["rate_rp"], m["rate_rp"], dt
-    )
-    out_yaw, rate_yaw = _loop(
-        params.rate_yaw, state.rate_yaw, rate_sp_yaw - m["rate_yaw"], m["rate_yaw"], dt
-    )
-    pwm = mix(thrust, out_rp[0], out_rp[1], out_yaw)
-    new_state = PIDState(
-        pos_z=pos_z,
-        vel_xy=vel_xy,
-        vel_z=vel_z,
-        att_rp=att_rp,
-        att_yaw=att_yaw,
-        rate_rp=rate_rp,
-        rate_yaw=rate_yaw,
-        att_sp=att_sp,
-        thrust=thrust,
-        z_sp=z_sp,
-        yaw_sp=yaw_sp,
-        tick=state.tick + 1,
-    )
-    return new_state, pwm
+    return controller_vectors(new), stack(pwm)

@@ -1,4 +1,4 @@
-"""Rigid-body state, attitude maths and the analytic (pure JAX) physics step.
+"""Rigid-body state and the vector forms of the attitude maths and the analytic step.
 
 Conventions: world frame z up; body frame x forward, y left, z up. Attitude is a unit
 quaternion ``(w, x, y, z)`` rotating body vectors into the world frame (MuJoCo's
@@ -6,15 +6,19 @@ convention). Linear velocity is in the world frame, angular velocity in the body
 frame (as MuJoCo's free joint). Euler angles are ZYX (yaw, pitch, roll): positive
 roll lowers the right side, positive pitch lowers the nose, positive yaw turns
 counter-clockwise seen from above.
+
+The maths is ``jaxogn.sim.physics`` (component form); the functions here take and
+return vectors ((3,), (4,) arrays, vmappable) and split them into components.
 """
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxogn.sim.vehicle import VehicleParams, body_wrench
+from jaxogn.sim import physics
+from jaxogn.sim.physics import split, stack
+from jaxogn.sim.vehicle import VehicleParams
 
 
 @struct.dataclass
@@ -45,92 +49,67 @@ def hovering_body(pos, yaw=0.0) -> RigidBody:
     )
 
 
+def components(body: RigidBody) -> physics.Body:
+    """The body's vectors (leaves of shape B + (n,)) as component tuples of shape B."""
+    return physics.Body(
+        pos=split(body.pos, 3),
+        quat=split(body.quat, 4),
+        vel=split(body.vel, 3),
+        omega=split(body.omega, 3),
+    )
+
+
+def vectors(body: physics.Body) -> RigidBody:
+    """Inverse of ``components``."""
+    return RigidBody(
+        pos=stack(body.pos), quat=stack(body.quat), vel=stack(body.vel), omega=stack(body.omega)
+    )
+
+
+def _wind(wind):
+    return None if wind is None else split(wind, 3)
+
+
 def quat_mul(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
     """Hamilton product ``a * b`` of (w, x, y, z) quaternions, shape (4,)."""
-    aw, ax, ay, az = a[0], a[1], a[2], a[3]
-    bw, bx, by, bz = b[0], b[1], b[2], b[3]
-    return jnp.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
+    return stack(physics.quat_mul(split(a, 4), split(b, 4)))
 
 
 def quat_to_rotmat(q: jnp.ndarray) -> jnp.ndarray:
     """Rotation matrix (3, 3) of a unit quaternion (body to world)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return jnp.stack(
-        [
-            jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
-            jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
-            jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]),
-        ]
-    )
+    return jnp.stack([stack(row) for row in physics.quat_to_rotmat(split(q, 4))], axis=-2)
 
 
 def euler_to_quat(roll, pitch, yaw) -> jnp.ndarray:
     """Quaternion (4,) of ZYX Euler angles (rad): ``Rz(yaw) Ry(pitch) Rx(roll)``."""
-    cr, sr = jnp.cos(roll / 2), jnp.sin(roll / 2)
-    cp, sp = jnp.cos(pitch / 2), jnp.sin(pitch / 2)
-    cy, sy = jnp.cos(yaw / 2), jnp.sin(yaw / 2)
-    return jnp.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ]
-    )
+    return stack(physics.euler_to_quat(roll, pitch, yaw))
 
 
 def quat_to_euler(q: jnp.ndarray) -> jnp.ndarray:
     """ZYX Euler angles (roll, pitch, yaw), rad, shape (3,); pitch in [-pi/2, pi/2]."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    roll = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = jnp.arcsin(jnp.clip(2 * (w * y - x * z), -1.0, 1.0))
-    yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return jnp.stack([roll, pitch, yaw])
+    return stack(physics.quat_to_euler(split(q, 4)))
 
 
 def quat_integrate(q: jnp.ndarray, omega: jnp.ndarray, dt) -> jnp.ndarray:
-    """Rotate ``q`` by the body rate ``omega`` (rad/s) for ``dt`` s (exponential map).
-
-    ``q <- q * exp(omega dt / 2)``, renormalised. Gradient-safe at ``omega = 0``.
-    Written with explicit components (no reductions) so that XLA fuses it.
-    """
-    half = 0.5 * dt * omega
-    sq = half[0] * half[0] + half[1] * half[1] + half[2] * half[2]
-    safe = jnp.where(sq > 1e-12, sq, 1.0)
-    norm = jnp.sqrt(safe)
-    # sin(n)/n with its Taylor series near zero (double-where keeps grads finite).
-    sinc = jnp.where(sq > 1e-12, jnp.sin(norm) / norm, 1.0 - sq / 6.0)
-    cos = jnp.where(sq > 1e-12, jnp.cos(norm), 1.0 - sq / 2.0)
-    dq = jnp.concatenate([cos[None], sinc * half])
-    out = quat_mul(q, dq)
-    return out * jax.lax.rsqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+    """Rotate ``q`` by the body rate ``omega`` (rad/s) for ``dt`` s (exponential map):
+    ``q <- q * exp(omega dt / 2)``, renormalised; gradient-safe at ``omega = 0``."""
+    return stack(physics.quat_integrate(split(q, 4), split(omega, 3), dt))
 
 
 def rotate(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
-    """Body-to-world rotation of ``v`` (3,) by the unit quaternion ``q``:
-    ``v + 2 w (u x v) + 2 u x (u x v)`` with ``q = (w, u)`` (elementwise only)."""
-    u = q[1:]
-    t = 2.0 * jnp.cross(u, v)
-    return v + q[0] * t + jnp.cross(u, t)
+    """Body-to-world rotation of ``v`` (3,) by the unit quaternion ``q``."""
+    return stack(physics.rotate(split(q, 4), split(v, 3)))
 
 
 def rotate_inverse(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
     """World-to-body rotation of ``v`` (3,) (the conjugate rotation)."""
-    return rotate(q * jnp.array([1.0, -1.0, -1.0, -1.0]), v)
+    return stack(physics.rotate_inverse(split(q, 4), split(v, 3)))
 
 
 def drag_force(params: VehicleParams, quat: jnp.ndarray, vel: jnp.ndarray, wind=None):
     """World-frame linear drag, N, (3,): ``R diag(drag) R^T (v - wind)``, with ``vel``
     and ``wind`` (3,) world m/s (``None``: still air)."""
-    air = vel if wind is None else vel - wind
-    return rotate(quat, jnp.asarray(params.drag) * rotate_inverse(quat, air))
+    return stack(physics.drag_force(params, split(quat, 4), split(vel, 3), _wind(wind)))
 
 
 def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, wind=None):
@@ -141,15 +120,8 @@ def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, w
         (linear acceleration, world frame, m/s^2 (3,);
          angular acceleration, body frame, rad/s^2 (3,)).
     """
-    force_b, torque_b = body_wrench(params, thrust)
-    gravity = jnp.array([0.0, 0.0, -1.0]) * params.gravity
-    lin = (
-        rotate(body.quat, force_b) + drag_force(params, body.quat, body.vel, wind)
-    ) / params.mass + gravity
-    inertia = jnp.asarray(params.inertia)
-    gyro = jnp.cross(body.omega, inertia * body.omega)
-    ang = (torque_b - gyro) / inertia
-    return lin, ang
+    lin, ang = physics.accelerations(params, components(body), split(thrust, 4), _wind(wind))
+    return stack(lin), stack(ang)
 
 
 def analytic_step(
@@ -161,12 +133,5 @@ def analytic_step(
     Velocities are updated first and positions use the new velocities, as MuJoCo's
     Euler integrator does, so both backends integrate the same way.
     """
-    lin, ang = accelerations(params, body, thrust, wind)
-    vel = body.vel + dt * lin
-    omega = body.omega + dt * ang
-    return RigidBody(
-        pos=body.pos + dt * vel,
-        quat=quat_integrate(body.quat, omega, dt),
-        vel=vel,
-        omega=omega,
-    )
+    new = physics.rigid_body_step(params, components(body), split(thrust, 4), dt, _wind(wind))
+    return vectors(new)

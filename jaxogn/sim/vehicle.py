@@ -16,14 +16,27 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxogn.sim import physics
+from jaxogn.sim.physics import PWM_MAX, motor_lag, pwm_to_thrust
 from jaxogn.validation import require_positive
+
+#: The motor model's functions are ``physics``'s (elementwise, so they take (4,) vectors).
+__all__ = [
+    "MOTOR_SPIN",
+    "MOTOR_XY_SIGNS",
+    "PWM_MAX",
+    "VehicleParams",
+    "body_wrench",
+    "hover_pwm",
+    "motor_lag",
+    "motor_positions",
+    "pwm_to_thrust",
+]
 
 #: Signs (x, y) of each motor position in the body frame, rows M1..M4.
 MOTOR_XY_SIGNS = np.array([[1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]])
 #: Yaw torque sign of each motor (+1 = CW propeller = CCW body torque), M1..M4.
 MOTOR_SPIN = np.array([1.0, -1.0, 1.0, -1.0])
-#: Largest PWM command (uint16).
-PWM_MAX = 65535.0
 
 
 @struct.dataclass
@@ -68,39 +81,13 @@ def motor_positions(params: VehicleParams) -> jnp.ndarray:
     return jnp.concatenate([xy, jnp.zeros((4, 1))], axis=1)
 
 
-def pwm_to_thrust(params: VehicleParams, pwm: jnp.ndarray) -> jnp.ndarray:
-    """Thrust of each motor, N, from PWM commands in [0, 65535] (battery-compensated)."""
-    return pwm / PWM_MAX * params.thrust_max
-
-
 def hover_pwm(params: VehicleParams) -> jnp.ndarray:
     """PWM per motor that balances gravity (about 36 160 for the defaults)."""
     return params.mass * params.gravity / 4.0 / params.thrust_max * PWM_MAX
 
 
-def motor_lag(params: VehicleParams, thrust: jnp.ndarray, command: jnp.ndarray, dt) -> jnp.ndarray:
-    """One exact step of the first-order motor lag, N, shape like ``thrust``."""
-    alpha = 1.0 - jnp.exp(-dt / params.motor_tau)
-    return thrust + alpha * (command - thrust)
-
-
 def body_wrench(params: VehicleParams, thrust: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """Total body-frame force (N) and torque (N m) of the four motor thrusts (4,).
-
-    Written with explicit motor terms (no reductions) so that XLA fuses it into the
-    physics step.
-    """
-    lever = params.arm / jnp.sqrt(2.0)
-    f1, f2, f3, f4 = thrust[0], thrust[1], thrust[2], thrust[3]
-    zero = 0.0 * f1
-    force = jnp.stack([zero, zero, f1 + f2 + f3 + f4])
-    # M1 (+,-), M2 (-,-), M3 (-,+), M4 (+,+); torque = r x (0, 0, f) = (y f, -x f, 0);
-    # differences are paired so that balanced thrusts cancel exactly in float32.
-    torque = jnp.stack(
-        [
-            lever * ((f3 - f2) + (f4 - f1)),
-            -lever * ((f1 - f2) + (f4 - f3)),
-            params.yaw_coeff * ((f1 - f2) + (f3 - f4)),
-        ]
-    )
-    return force, torque
+    """Total body-frame force (N) and torque (N m), each (3,), of the four motor
+    thrusts (4,) N (``physics.body_wrench``)."""
+    force, torque = physics.body_wrench(params, physics.split(thrust, 4))
+    return physics.stack(force), physics.stack(torque)

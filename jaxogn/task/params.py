@@ -12,6 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxogn.sim import physics
+from jaxogn.sim.physics import split, stack
 from jaxogn.task.variants import (
     VARIANT_FIELDS,
     ObstacleParams,
@@ -148,12 +150,6 @@ class TaskParams:
             require_positive(f"TaskParams.action_scale[{i}]", v)
 
     @property
-    def changes_physics(self) -> bool:
-        """Whether a variant that is on changes the vehicle's physics (wind,
-        randomisation): such tasks need the pure-JAX rollout."""
-        return self.wind is not None or self.randomisation is not None
-
-    @property
     def d_risk(self):
         """Risk distance ``4 h + r``, m."""
         return 4.0 * self.target_height + self.target_radius
@@ -228,18 +224,15 @@ def action_to_command(task: TaskParams, action, discrete: bool) -> jnp.ndarray:
 
 
 def constrain_command(task: TaskParams, command, pos, yaw) -> jnp.ndarray:
-    """Zero every velocity component that would carry the vehicle further outside.
-
-    The body-frame (vx, vy) command is rotated into the world by ``yaw``; a world
-    component pointing away from the area on an axis where ``pos`` is already
-    outside is zeroed, and the result is rotated back. Same for vz.
-    """
-    c, s = jnp.cos(yaw), jnp.sin(yaw)
-    world = jnp.stack(
-        [c * command[0] - s * command[1], s * command[0] + c * command[1], command[2]]
+    """Zero every velocity component of ``command`` (4,) that would carry the vehicle
+    at ``pos`` (3,) m, heading ``yaw`` rad, further outside the flight area, when
+    ``task.constrain_actions`` (``physics.constrain_command``)."""
+    out = physics.constrain_command(
+        task.area_low,
+        task.area_high,
+        task.constrain_actions,
+        split(command, 4),
+        split(pos, 3),
+        yaw,
     )
-    lo, hi = jnp.asarray(task.area_low), jnp.asarray(task.area_high)
-    outward = ((pos > hi) & (world > 0)) | ((pos < lo) & (world < 0))
-    world = jnp.where(outward & jnp.asarray(task.constrain_actions, bool), 0.0, world)
-    body_xy = jnp.stack([c * world[0] + s * world[1], -s * world[0] + c * world[1]])
-    return jnp.concatenate([body_xy, world[2:], command[3:]])
+    return stack(out)

@@ -41,11 +41,9 @@ defaults. The variant fields:
   previous command is held. Zero-width ranges (scale 1, noise 0, latency 0) are the
   paper task, exactly.
 
-Wind and randomisation change the physics: the Pallas rollout bakes the vehicle
-params into its kernel as Python numbers (one program for all lanes), so these
-variants run the pure-JAX rollout (``EnvParams`` refuses ``rollout='pallas'`` for
-them and the trainer selects 'jax'). Moving targets and obstacles act outside the
-physics and keep the Pallas path.
+Wind and randomisation change the physics: the episode's wind, randomised vehicle and
+latency reach both executors of ``jaxogn.sim.physics`` (the Pallas kernel takes them
+as per-lane inputs). Moving targets and obstacles act outside the physics.
 """
 
 from __future__ import annotations

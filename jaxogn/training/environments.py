@@ -33,18 +33,15 @@ def env_params(config: TrainConfig) -> EnvParams:
         observation=config.observation,
         backend=config.backend,
         action_type="discrete" if config.method_id.discrete else "continuous",
-        rollout="pallas" if _pallas_rollout(config, task) else "jax",
+        rollout="pallas" if _pallas_rollout(config) else "jax",
     )
 
 
-def _pallas_rollout(config: TrainConfig, task) -> bool:
+def _pallas_rollout(config: TrainConfig) -> bool:
     """The agent step's physics as one Pallas kernel: on accelerators with the analytic
-    backend (measured 13x faster per agent step on an H200; see BENCHMARKS.md), unless a
-    task variant changes the physics (wind, randomisation: the kernel bakes the vehicle
-    in, see ``jaxogn.task.variants``)."""
-    return (
-        jax.default_backend() != "cpu" and config.backend == "analytic" and not task.changes_physics
-    )
+    backend (measured 13x faster per agent step on an H200; see BENCHMARKS.md), every
+    task variant included."""
+    return jax.default_backend() != "cpu" and config.backend == "analytic"
 
 
 def evaluation_class(config: TrainConfig) -> type:

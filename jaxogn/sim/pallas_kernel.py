@@ -1,0 +1,154 @@
+"""The Pallas executor of ``physics.hold_action``: one agent step as one kernel.
+
+Run with XLA, an agent step's 80..112 physics steps are several small kernels each,
+so at one env the step is bound by launch latency. The component form
+(``jaxogn.sim.physics``) is elementwise only, so this module runs the same
+``physics.hold_action`` inside one Pallas (Triton on the GPU) kernel, on (BLOCK,) lane
+vectors, one env per lane, with the whole ``k_max x substeps`` loop in registers.
+
+Inputs: every state component, the command, the periods, the wind, the latency and
+the previous command (those given) are per-lane kernel inputs. Of the parameters
+(``physics.Params``), a concrete leaf is baked into the kernel as a Python number and
+a traced leaf (a randomised vehicle vmapped over envs, a ``jit`` argument) becomes
+per-lane inputs too (one per component, a bool as int32), so every task variant runs
+here. Traced leaves have their unbatched shapes (vmap for per-env values). Under
+``vmap`` (any depth) the batch axes are folded into the env axis of one kernel
+(``custom_vmap``). The kernel has no autodiff rule: differentiate the ``lax``
+executor (``EnvParams.rollout = "jax"``).
+
+Triton lowering: every primitive of the component form has a rule in the Pallas
+Triton backend of JAX 0.10.2 (sin, cos, sqrt, rsqrt, atan2, asin and exp as libdevice
+calls; rem, div, min, max, select_n, integer_pow, comparisons); loops are
+``lax.fori_loop`` (``scf.for`` with the components as loop-carried registers), blocks
+are 32 or 128 lanes. ``tests/test_pallas_kernel.py`` lowers the kernel for CUDA on the
+CPU (to Triton IR, not to PTX).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax.experimental import pallas as pl
+from jax.experimental.pallas import triton as plt
+
+from jaxogn.sim import physics
+from jaxogn.validation import concrete
+
+
+def block_size(n: int) -> int:
+    """Lanes per kernel program for ``n`` envs: one warp (32) up to 8 192 envs, then 128."""
+    return 32 if n <= 8192 else 128
+
+
+def _baked(value):
+    """A concrete parameter leaf as Python numbers (a tuple for a vector)."""
+    out = value.tolist()
+    return tuple(out) if isinstance(out, list) else out
+
+
+def _is_bool(leaf) -> bool:
+    return jnp.result_type(leaf) == jnp.bool_
+
+
+def _lanes(leaf):
+    """A traced parameter leaf as per-lane inputs: an array, or a tuple for a vector."""
+    leaf = jnp.asarray(leaf, jnp.int32) if _is_bool(leaf) else jnp.asarray(leaf)
+    return leaf if leaf.ndim == 0 else physics.split(leaf, leaf.shape[-1])
+
+
+def _pallas_call(kernel, flat: tuple, count: int, interpret: bool) -> tuple:
+    """One ``pallas_call`` of ``kernel`` over envs: ``flat`` inputs of shape (N,), the
+    first ``count`` of which are the state (the outputs, same shapes and dtypes)."""
+    n = flat[0].shape[0]
+    block = block_size(n)
+    padded = -(-n // block) * block
+    if padded != n:
+        flat = tuple(jnp.pad(x, (0, padded - n), mode="edge") for x in flat)
+    spec = pl.BlockSpec((block,), lambda i: (i,))
+    out = pl.pallas_call(
+        kernel,
+        out_shape=tuple(jax.ShapeDtypeStruct((padded,), x.dtype) for x in flat[:count]),
+        grid=(padded // block,),
+        in_specs=[spec] * len(flat),
+        out_specs=tuple([spec] * count),
+        interpret=interpret,
+        compiler_params=plt.CompilerParams(num_warps=block // 32, num_stages=1),
+        name="hold_action",
+    )(*flat)
+    return tuple(x[:n] for x in out)
+
+
+def _folded(call):
+    """``call`` (a function of a tuple of same-shaped arrays) for any common shape B,
+    one kernel for all envs: under ``vmap`` the batch axes are folded into the env
+    axis (``custom_vmap``) instead of becoming a grid axis of one-env programs."""
+
+    @jax.custom_batching.custom_vmap
+    def run(flat):
+        shape = flat[0].shape
+        out = call(tuple(x.reshape(-1) for x in flat))
+        return tuple(x.reshape(shape) for x in out)
+
+    @run.def_vmap
+    def run_batched(axis_size, in_batched, flat):
+        flat = tuple(
+            x if batched else jnp.broadcast_to(x, (axis_size, *x.shape))
+            for x, batched in zip(flat, in_batched[0], strict=True)
+        )
+        out = run(flat)
+        return out, tuple(True for _ in out)
+
+    return run
+
+
+def hold_action(
+    p: physics.Params,
+    schedule: physics.Schedule,
+    sim: physics.Sim,
+    command,
+    periods,
+    wind=None,
+    latency=None,
+    previous=None,
+    *,
+    interpret: bool | None = None,
+) -> physics.Sim:
+    """``physics.hold_action`` as one Pallas kernel (``schedule``'s unroll flags unused).
+
+    Args:
+        p: parameters; leaves concrete (baked) or traced with their unbatched shapes.
+        sim: state, components of one shape B (B = () for one env, (N,) for N envs).
+        command, previous: 4-tuples of B (or numbers).  periods: int32 of B.
+        wind: 3-tuple of B, world m/s, or ``None``.  latency: int32 of B, or ``None``.
+        interpret: Pallas interpret mode; ``None`` = on the CPU only.
+
+    Returns:
+        the state after the agent step, components of shape B.
+    """
+    interpret = jax.default_backend() == "cpu" if interpret is None else bool(interpret)
+    leaves, params_def = jax.tree.flatten(p)
+    known = [concrete(leaf) for leaf in leaves]
+    traced = [_lanes(leaf) for leaf, c in zip(leaves, known, strict=True) if c is None]
+    bools = [_is_bool(leaf) for leaf, c in zip(leaves, known, strict=True) if c is None]
+    inputs = (sim, command, periods, wind, latency, previous, traced)
+    lanes, lanes_def = jax.tree.flatten(inputs)
+    batch = jnp.shape(sim.body.pos[0])
+    flat = tuple(jnp.broadcast_to(jnp.asarray(x), batch) for x in lanes)
+    count = len(jax.tree.leaves(sim))
+    fixed = physics.Schedule(schedule.substeps, schedule.k_min, schedule.k_max)
+
+    def kernel(*refs):
+        values = [r[...] for r in refs[: len(flat)]]
+        s, cmd, k, w, lat, prev, lane_params = jax.tree.unflatten(lanes_def, values)
+        given = iter(
+            jax.tree.map(lambda x: x != 0, v) if b else v
+            for v, b in zip(lane_params, bools, strict=True)
+        )
+        kernel_leaves = [_baked(c) if c is not None else next(given) for c in known]
+        params = jax.tree.unflatten(params_def, kernel_leaves)
+        new = physics.hold_action(params, fixed, s, cmd, k, w, lat, prev)
+        for ref, value in zip(refs[len(flat) :], jax.tree.leaves(new), strict=True):
+            ref[...] = value
+
+    out = _folded(lambda xs: _pallas_call(kernel, xs, count, interpret))(flat)
+    return jax.tree.unflatten(jax.tree.structure(sim), out)
