@@ -31,6 +31,7 @@ import importlib
 from typing import TYPE_CHECKING
 
 from jaxogn.envs.registration import register as _register_gymnasium_ids
+from jaxogn.version import __version__
 
 if TYPE_CHECKING:  # what type checkers see of the names loaded on first use
     from jaxogn.api import EvalSummary as EvalSummary
@@ -39,7 +40,6 @@ if TYPE_CHECKING:  # what type checkers see of the names loaded on first use
     from jaxogn.envs.gymnax_style import make as make
     from jaxogn.policy import Policy as Policy
 
-__version__ = "0.2.0"
 
 #: Top-level names -> the module that defines them (imported on first use, so that
 #: ``import jaxogn`` stays light).

@@ -4,7 +4,7 @@ AmelPredDet: deterministic encoder, latent transition and projection; InfoNCE be
 the projected prediction z_hat' and the target encoder's z' (in-batch negatives).
 AmelPredSto: Gaussian encoder and projection; KL(target encoder(o') || projection).
 Both implement ``jaxogn.representations.base.Representation``, so any agent composes
-them (``jaxogn.representations.registry.make_representation``).
+them (``jaxogn.agents.registry.make_representation``).
 """
 
 from __future__ import annotations

@@ -35,7 +35,6 @@ from jaxogn.config import BACKENDS
 from jaxogn.pid import PIDParams, PIDState, pid_reset
 from jaxogn.sim import dynamics, pallas_kernel, physics
 from jaxogn.sim.dynamics import RigidBody, hovering_body, quat_to_euler
-from jaxogn.sim.physics import split, stack
 from jaxogn.sim.vehicle import VehicleParams
 from jaxogn.task import variants
 from jaxogn.task.params import (
@@ -180,21 +179,17 @@ class EnvState:
     variant: variants.VariantState = variants.VariantState()
 
 
-def sim_components(sim: SimState) -> physics.Sim:
-    """The state's vectors (leaves of shape B + (n,)) as component tuples of shape B."""
+def sim_of(sim: SimState) -> physics.Sim:
+    """The component form's container of the same arrays."""
     return physics.Sim(
-        body=dynamics.components(sim.body),
-        motor=split(sim.motor, 4),
-        pid=pid.controller_components(sim.pid),
+        body=dynamics.body_of(sim.body), motor=sim.motor, pid=pid.controller_of(sim.pid)
     )
 
 
-def sim_vectors(sim: physics.Sim) -> SimState:
-    """Inverse of ``sim_components``."""
+def sim_state_of(sim: physics.Sim) -> SimState:
+    """Inverse of ``sim_of``."""
     return SimState(
-        body=dynamics.vectors(sim.body),
-        motor=stack(sim.motor),
-        pid=pid.controller_vectors(sim.pid),
+        body=dynamics.rigid_body_of(sim.body), motor=sim.motor, pid=pid.pid_state_of(sim.pid)
     )
 
 
@@ -223,30 +218,20 @@ def _mjx_rigid_step(vehicle, body: physics.Body, thrust, dt, wind=None) -> physi
     """``mjx_backend.mjx_step`` with ``physics.rigid_body_step``'s signature."""
     from jaxogn.sim.mjx_backend import mjx_step
 
-    wind = None if wind is None else stack(wind)
-    new = mjx_step(vehicle, dynamics.vectors(body), stack(thrust), dt, wind)
-    return dynamics.components(new)
+    return dynamics.body_of(mjx_step(vehicle, dynamics.rigid_body_of(body), thrust, dt, wind))
 
 
 def _rigid_body_step(params: EnvParams):
     return _mjx_rigid_step if params.backend == "mjx" else physics.rigid_body_step
 
 
-def _components(vector, n):
-    return None if vector is None else split(jnp.asarray(vector), n)
-
-
 def physics_step(params: EnvParams, sim: SimState, command, wind=None) -> SimState:
     """One 2 ms physics step: PID tick, motor lag, rigid-body integration in ``wind``
     (3,) world m/s (``None``: still air)."""
     new = physics.physics_step(
-        physics_params(params),
-        sim_components(sim),
-        split(command, 4),
-        _components(wind, 3),
-        _rigid_body_step(params),
+        physics_params(params), sim_of(sim), command, wind, _rigid_body_step(params)
     )
-    return sim_vectors(new)
+    return sim_state_of(new)
 
 
 def control_period(params: EnvParams, sim: SimState, command, wind=None) -> SimState:
@@ -254,14 +239,14 @@ def control_period(params: EnvParams, sim: SimState, command, wind=None) -> SimS
     with the (constrained) command held (unrolled or looped, see ``EnvParams.unroll``)."""
     new = physics.control_period(
         physics_params(params),
-        sim_components(sim),
-        split(command, 4),
+        sim_of(sim),
+        command,
         params.substeps,
         schedule(params).unroll,
-        _components(wind, 3),
+        wind,
         _rigid_body_step(params),
     )
-    return sim_vectors(new)
+    return sim_state_of(new)
 
 
 def hold_action(
@@ -271,25 +256,18 @@ def hold_action(
     with the executor of ``params.rollout``.
 
     Args:
-        sim: state, leaves of leading batch shape B (B = () for one env).
-        k: int32 of B, control periods (``k_min <= k <= k_max``).
+        sim: state of one env (the Pallas executor also takes leaves of a leading
+            batch shape B, with ``command`` B + (4,) and ``k`` of B).
+        k: int32, control periods (``k_min <= k <= k_max``).
         wind: (3,) world m/s the drag sees (``None``: still air).
         latency, previous: with a latency (int32 control periods), ``previous`` (4,)
             is held for the first ``latency`` periods (``None``: no latency).
     """
-    args = (
-        physics_params(params),
-        schedule(params),
-        sim_components(sim),
-        split(jnp.asarray(command), 4),
-        k,
-        _components(wind, 3),
-        latency,
-        _components(previous, 4),
-    )
+    args = (physics_params(params), schedule(params), sim_of(sim), command, k, wind)
     if params.rollout == "pallas":
-        return sim_vectors(pallas_kernel.hold_action(*args))
-    return sim_vectors(physics.hold_action(*args, rigid_step=_rigid_body_step(params)))
+        return sim_state_of(pallas_kernel.hold_action(*args, latency, previous))
+    new = physics.hold_action(*args, latency, previous, _rigid_body_step(params))
+    return sim_state_of(new)
 
 
 def initial_sim(params: EnvParams) -> SimState:

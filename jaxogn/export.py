@@ -208,7 +208,7 @@ def observation_layout(env: EnvParams) -> list[dict]:
 
 def metadata(agent: Agent, env: EnvParams, method: str | None = None) -> dict:
     """What a user of the exported policy needs beside the weights (JSON-able)."""
-    from jaxogn import __version__
+    from jaxogn.version import __version__
 
     task = env.task
     scale = [float(v) for v in task.action_scale]

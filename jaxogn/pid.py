@@ -24,8 +24,8 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxogn.sim import physics
-from jaxogn.sim.dynamics import RigidBody, components
-from jaxogn.sim.physics import split, stack, wrap_deg
+from jaxogn.sim.dynamics import RigidBody, body_of
+from jaxogn.sim.physics import wrap_deg
 from jaxogn.validation import require_nonnegative, require_positive
 
 INT16_MAX = 32767.0
@@ -125,69 +125,43 @@ __all__ = [
     "LoopState",
     "PIDParams",
     "PIDState",
-    "controller_components",
-    "controller_vectors",
+    "controller_of",
     "mix",
     "pid_reset",
+    "pid_state_of",
     "pid_step",
     "wrap_deg",
 ]
 
-#: Loops that hold a pair of loops: (vx, vy) body velocity, (roll, pitch) angle and rate.
-PAIR_LOOPS = ("vel_xy", "att_rp", "rate_rp")
-SINGLE_LOOPS = ("pos_z", "vel_z", "att_yaw", "rate_yaw")
+_LOOPS = ("pos_z", "vel_xy", "vel_z", "att_rp", "att_yaw", "rate_rp", "rate_yaw")
+_HELD = ("att_sp", "thrust", "z_sp", "yaw_sp", "tick")
 
 
-def controller_components(state: PIDState) -> physics.Controller:
-    """The memory's vectors (leaves of shape B + (2,)) as component tuples of shape B."""
-
-    def loop(name):
-        s = getattr(state, name)
-        if name in PAIR_LOOPS:
-            return physics.Loop(split(s.integ, 2), split(s.prev, 2))
-        return physics.Loop(s.integ, s.prev)
-
-    return physics.Controller(
-        **{name: loop(name) for name in PAIR_LOOPS + SINGLE_LOOPS},
-        att_sp=split(state.att_sp, 2),
-        thrust=state.thrust,
-        z_sp=state.z_sp,
-        yaw_sp=state.yaw_sp,
-        tick=state.tick,
-    )
+def controller_of(state: PIDState) -> physics.Controller:
+    """The component form's container of the same arrays."""
+    loops = {name: getattr(state, name) for name in _LOOPS}
+    loops = {name: physics.Loop(loop.integ, loop.prev) for name, loop in loops.items()}
+    return physics.Controller(**loops, **{name: getattr(state, name) for name in _HELD})
 
 
-def controller_vectors(c: physics.Controller) -> PIDState:
-    """Inverse of ``controller_components``."""
-
-    def loop(name):
-        s = getattr(c, name)
-        if name in PAIR_LOOPS:
-            return LoopState(stack(s.integ), stack(s.prev))
-        return LoopState(s.integ, s.prev)
-
-    return PIDState(
-        **{name: loop(name) for name in PAIR_LOOPS + SINGLE_LOOPS},
-        att_sp=stack(c.att_sp),
-        thrust=c.thrust,
-        z_sp=c.z_sp,
-        yaw_sp=c.yaw_sp,
-        tick=c.tick,
-    )
+def pid_state_of(c: physics.Controller) -> PIDState:
+    """Inverse of ``controller_of``."""
+    loops = {name: LoopState(*getattr(c, name)) for name in _LOOPS}
+    return PIDState(**loops, **{name: getattr(c, name) for name in _HELD})
 
 
 def pid_reset(params: PIDParams, body: RigidBody) -> PIDState:
     """Fresh controller state for a vehicle in ``body`` (integrals zero, setpoints held
     at the current altitude and heading)."""
-    m = physics.measure(components(body))
+    m = physics.measure(body_of(body))
     zero, zero2 = jnp.zeros(()), jnp.zeros(2)
     return PIDState(
         pos_z=LoopState(zero, m["z"]),
-        vel_xy=LoopState(zero2, stack(m["vel_xy"])),
+        vel_xy=LoopState(zero2, m["vel_xy"]),
         vel_z=LoopState(zero, m["vz"]),
-        att_rp=LoopState(zero2, stack(m["att_rp"])),
+        att_rp=LoopState(zero2, m["att_rp"]),
         att_yaw=LoopState(zero, m["yaw"]),
-        rate_rp=LoopState(zero2, stack(m["rate_rp"])),
+        rate_rp=LoopState(zero2, m["rate_rp"]),
         rate_yaw=LoopState(zero, m["rate_yaw"]),
         att_sp=zero2,
         thrust=jnp.asarray(params.thrust_base, jnp.float32),
@@ -200,7 +174,7 @@ def pid_reset(params: PIDParams, body: RigidBody) -> PIDState:
 def mix(thrust, roll, pitch, yaw) -> jnp.ndarray:
     """Legacy quad-X mixing of PWM-unit commands into four motor PWMs (4,)
     (``physics.mix``)."""
-    return stack(physics.mix(thrust, roll, pitch, yaw))
+    return physics.mix(thrust, roll, pitch, yaw)
 
 
 def pid_step(params: PIDParams, state: PIDState, command, body: RigidBody, dt):
@@ -214,7 +188,5 @@ def pid_step(params: PIDParams, state: PIDState, command, body: RigidBody, dt):
     Returns:
         (new state, motor PWM commands (4,) in [0, 65535]).
     """
-    new, pwm = physics.pid_step(
-        params, controller_components(state), split(command, 4), components(body), dt
-    )
-    return controller_vectors(new), stack(pwm)
+    new, pwm = physics.pid_step(params, controller_of(state), command, body_of(body), dt)
+    return pid_state_of(new), pwm

@@ -12,6 +12,7 @@ import numpy as np
 import optax
 import pytest
 
+from jaxogn.agents.registry import make_representation
 from jaxogn.config import ConfigError, ReprConfig
 from jaxogn.representations.losses import (
     diagonal_gaussian_kl,
@@ -19,7 +20,6 @@ from jaxogn.representations.losses import (
     normalised_l2,
     squared_l2,
 )
-from jaxogn.representations.registry import make_representation
 
 LEARNED = ("amelpred-det", "amelpred-sto", "spr", "ni")
 KINDS = ("none", *LEARNED)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from jaxogn.agents import make_agent
+from jaxogn.agents.registry import make_representation
 from jaxogn.config import AgentConfig, ReprConfig
-from jaxogn.representations.registry import make_representation
 
 OBS, BATCH = 6, 16
 

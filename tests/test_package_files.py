@@ -14,11 +14,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_version_has_one_source():
-    """pyproject reads the version from ``jaxogn.__version__`` instead of repeating it."""
+    """pyproject reads the version from ``jaxogn.version`` (which ``jaxogn.__version__``
+    re-exports) instead of repeating it."""
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
     assert "version" not in project["project"]
     assert "version" in project["project"]["dynamic"]
-    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "jaxogn.__version__"}
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {
+        "attr": "jaxogn.version.__version__"
+    }
     assert re.fullmatch(r"\d+\.\d+\.\d+", jaxogn.__version__)
 
 

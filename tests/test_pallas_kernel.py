@@ -124,14 +124,38 @@ def assert_same_sim(got, want):
             np.testing.assert_allclose(g, w, rtol=RTOL, atol=atol, err_msg=name)
 
 
-def test_sim_components_round_trip(build):
+def test_sim_of_round_trip(build):
     sims, _, _ = cases(PARAMS, build, 0)
-    comps = env.sim_components(sims)
-    assert isinstance(comps, physics.Sim)
-    leaves = jax.tree.leaves(comps)
-    assert len(leaves) == 43 and all(v.shape == (NUM_ENVS,) for v in leaves)
-    assert comps.pid.tick.dtype == jnp.int32
-    jax.tree.map(np.testing.assert_array_equal, env.sim_vectors(comps), sims)
+    same = env.sim_of(sims)
+    assert isinstance(same, physics.Sim) and len(jax.tree.leaves(same)) == 23
+    jax.tree.map(np.testing.assert_array_equal, env.sim_state_of(same), sims)
+
+
+def test_vec_form_is_the_array_form_per_component():
+    """The physics on ``Vec`` components (the kernel's form) and on stacked arrays (the
+    lax executor's) are one computation: equal to float32 round-off."""
+    keys = jax.random.split(jax.random.PRNGKey(8), 3)
+    q = jax.random.normal(keys[0], (NUM_ENVS, 4))
+    q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+    v = jax.random.normal(keys[1], (NUM_ENVS, 3))
+    command = random_commands(PARAMS, keys[2], NUM_ENVS)
+    task = PARAMS.task
+
+    def both(fn, *args):
+        arrays = jax.vmap(fn)(*args)
+        comps = fn(*(physics.split(a, a.shape[-1]) for a in args))
+        np.testing.assert_allclose(physics.stack(comps), arrays, rtol=1e-6, atol=1e-6)
+
+    both(physics.rotate, q, v)
+    both(lambda q, w: physics.quat_integrate(q, w, PARAMS.dt), q, 50.0 * v)
+    both(lambda q, v: physics.drag_force(PARAMS.vehicle, q, v, 0.5 * v), q, v)
+    both(
+        lambda c, p: physics.constrain_command(
+            task.area_low, task.area_high, True, c, 1.5 * p, p[0]
+        ),
+        command,
+        v,
+    )
 
 
 @pytest.mark.parametrize("params", [PARAMS, FIXED], ids=["k5-7", "k6-fixed"])
@@ -236,17 +260,9 @@ def test_kernel_lowers_to_triton_for_cuda(build):
 
     def one(sim, command, k, wind, vehicle, latency, previous):
         p = physics_params(params.replace(vehicle=vehicle))
-        return pallas_kernel.hold_action(
-            p,
-            env.schedule(params),
-            env.sim_components(sim),
-            physics.split(command, 4),
-            k,
-            physics.split(wind, 3),
-            latency,
-            physics.split(previous, 4),
-            interpret=False,
-        )
+        sim = env.sim_of(sim)
+        args = (p, env.schedule(params), sim, command, k, wind, latency, previous)
+        return pallas_kernel.hold_action(*args, interpret=False)
 
     fn = jax.jit(jax.vmap(one))
     text = fn.trace(*args).lower(lowering_platforms=("cuda",)).as_text()

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from jaxogn.agents.base import Agent, AgentState
 from jaxogn.agents.dqn import DQN
+from jaxogn.agents.registry import make_representation
 from jaxogn.agents.sac import SAC
 from jaxogn.agents.td3 import TD3
 from jaxogn.config import AgentConfig, ReprConfig
-from jaxogn.representations.registry import make_representation
 
 __all__ = ["Agent", "AgentState", "make_agent"]
 

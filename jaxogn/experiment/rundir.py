@@ -145,7 +145,7 @@ class RunDir:
         return None
 
     def _write_config(self) -> None:
-        from jaxogn import __version__
+        from jaxogn.version import __version__
 
         data = {**self.config.to_dict(), "method": self.method, "jaxogn_version": __version__}
         if self.label:

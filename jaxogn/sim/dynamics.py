@@ -7,8 +7,8 @@ frame (as MuJoCo's free joint). Euler angles are ZYX (yaw, pitch, roll): positiv
 roll lowers the right side, positive pitch lowers the nose, positive yaw turns
 counter-clockwise seen from above.
 
-The maths is ``jaxogn.sim.physics`` (component form); the functions here take and
-return vectors ((3,), (4,) arrays, vmappable) and split them into components.
+The maths is ``jaxogn.sim.physics``; the functions here are its vector forms on (3,)
+and (4,) arrays (vmappable) and ``RigidBody``.
 """
 
 from __future__ import annotations
@@ -17,8 +17,35 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxogn.sim import physics
-from jaxogn.sim.physics import split, stack
+from jaxogn.sim.physics import (
+    drag_force,
+    euler_to_quat,
+    quat_integrate,
+    quat_mul,
+    quat_to_euler,
+    quat_to_rotmat,
+    rotate,
+    rotate_inverse,
+)
 from jaxogn.sim.vehicle import VehicleParams
+
+#: The attitude maths and the drag are ``physics``'s, on (3,) and (4,) arrays here.
+__all__ = [
+    "RigidBody",
+    "accelerations",
+    "analytic_step",
+    "body_of",
+    "drag_force",
+    "euler_to_quat",
+    "hovering_body",
+    "quat_integrate",
+    "quat_mul",
+    "quat_to_euler",
+    "quat_to_rotmat",
+    "rigid_body_of",
+    "rotate",
+    "rotate_inverse",
+]
 
 
 @struct.dataclass
@@ -49,67 +76,14 @@ def hovering_body(pos, yaw=0.0) -> RigidBody:
     )
 
 
-def components(body: RigidBody) -> physics.Body:
-    """The body's vectors (leaves of shape B + (n,)) as component tuples of shape B."""
-    return physics.Body(
-        pos=split(body.pos, 3),
-        quat=split(body.quat, 4),
-        vel=split(body.vel, 3),
-        omega=split(body.omega, 3),
-    )
+def body_of(body: RigidBody) -> physics.Body:
+    """The component form's container of the same vectors."""
+    return physics.Body(pos=body.pos, quat=body.quat, vel=body.vel, omega=body.omega)
 
 
-def vectors(body: physics.Body) -> RigidBody:
-    """Inverse of ``components``."""
-    return RigidBody(
-        pos=stack(body.pos), quat=stack(body.quat), vel=stack(body.vel), omega=stack(body.omega)
-    )
-
-
-def _wind(wind):
-    return None if wind is None else split(wind, 3)
-
-
-def quat_mul(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
-    """Hamilton product ``a * b`` of (w, x, y, z) quaternions, shape (4,)."""
-    return stack(physics.quat_mul(split(a, 4), split(b, 4)))
-
-
-def quat_to_rotmat(q: jnp.ndarray) -> jnp.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion (body to world)."""
-    return jnp.stack([stack(row) for row in physics.quat_to_rotmat(split(q, 4))], axis=-2)
-
-
-def euler_to_quat(roll, pitch, yaw) -> jnp.ndarray:
-    """Quaternion (4,) of ZYX Euler angles (rad): ``Rz(yaw) Ry(pitch) Rx(roll)``."""
-    return stack(physics.euler_to_quat(roll, pitch, yaw))
-
-
-def quat_to_euler(q: jnp.ndarray) -> jnp.ndarray:
-    """ZYX Euler angles (roll, pitch, yaw), rad, shape (3,); pitch in [-pi/2, pi/2]."""
-    return stack(physics.quat_to_euler(split(q, 4)))
-
-
-def quat_integrate(q: jnp.ndarray, omega: jnp.ndarray, dt) -> jnp.ndarray:
-    """Rotate ``q`` by the body rate ``omega`` (rad/s) for ``dt`` s (exponential map):
-    ``q <- q * exp(omega dt / 2)``, renormalised; gradient-safe at ``omega = 0``."""
-    return stack(physics.quat_integrate(split(q, 4), split(omega, 3), dt))
-
-
-def rotate(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
-    """Body-to-world rotation of ``v`` (3,) by the unit quaternion ``q``."""
-    return stack(physics.rotate(split(q, 4), split(v, 3)))
-
-
-def rotate_inverse(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
-    """World-to-body rotation of ``v`` (3,) (the conjugate rotation)."""
-    return stack(physics.rotate_inverse(split(q, 4), split(v, 3)))
-
-
-def drag_force(params: VehicleParams, quat: jnp.ndarray, vel: jnp.ndarray, wind=None):
-    """World-frame linear drag, N, (3,): ``R diag(drag) R^T (v - wind)``, with ``vel``
-    and ``wind`` (3,) world m/s (``None``: still air)."""
-    return stack(physics.drag_force(params, split(quat, 4), split(vel, 3), _wind(wind)))
+def rigid_body_of(body: physics.Body) -> RigidBody:
+    """Inverse of ``body_of``."""
+    return RigidBody(pos=body.pos, quat=body.quat, vel=body.vel, omega=body.omega)
 
 
 def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, wind=None):
@@ -120,8 +94,7 @@ def accelerations(params: VehicleParams, body: RigidBody, thrust: jnp.ndarray, w
         (linear acceleration, world frame, m/s^2 (3,);
          angular acceleration, body frame, rad/s^2 (3,)).
     """
-    lin, ang = physics.accelerations(params, components(body), split(thrust, 4), _wind(wind))
-    return stack(lin), stack(ang)
+    return physics.accelerations(params, body_of(body), thrust, wind)
 
 
 def analytic_step(
@@ -133,5 +106,4 @@ def analytic_step(
     Velocities are updated first and positions use the new velocities, as MuJoCo's
     Euler integrator does, so both backends integrate the same way.
     """
-    new = physics.rigid_body_step(params, components(body), split(thrust, 4), dt, _wind(wind))
-    return vectors(new)
+    return rigid_body_of(physics.rigid_body_step(params, body_of(body), thrust, dt, wind))

@@ -41,19 +41,26 @@ def block_size(n: int) -> int:
 
 
 def _baked(value):
-    """A concrete parameter leaf as Python numbers (a tuple for a vector)."""
+    """A concrete parameter leaf as Python numbers (a ``Vec`` for a vector)."""
     out = value.tolist()
-    return tuple(out) if isinstance(out, list) else out
+    return physics.Vec(out) if isinstance(out, list) else out
 
 
 def _is_bool(leaf) -> bool:
     return jnp.result_type(leaf) == jnp.bool_
 
 
-def _lanes(leaf):
-    """A traced parameter leaf as per-lane inputs: an array, or a tuple for a vector."""
-    leaf = jnp.asarray(leaf, jnp.int32) if _is_bool(leaf) else jnp.asarray(leaf)
-    return leaf if leaf.ndim == 0 else physics.split(leaf, leaf.shape[-1])
+def _lanes(x, batch: tuple):
+    """An array (shape ``batch`` or ``batch + (n,)``) as per-lane values: itself, or
+    the ``Vec`` of its components; a bool as int32."""
+    x = jnp.asarray(x, jnp.int32) if _is_bool(x) else jnp.asarray(x)
+    return physics.split(x, x.shape[-1]) if x.ndim > len(batch) else x
+
+
+def _arrays(tree):
+    """Inverse of ``_lanes`` over a tree: every ``Vec`` stacked into an array."""
+    is_vec = lambda x: isinstance(x, physics.Vec)  # noqa: E731
+    return jax.tree.map(lambda x: physics.stack(x) if is_vec(x) else x, tree, is_leaf=is_vec)
 
 
 def _pallas_call(kernel, flat: tuple, count: int, interpret: bool) -> tuple:
@@ -117,25 +124,28 @@ def hold_action(
 
     Args:
         p: parameters; leaves concrete (baked) or traced with their unbatched shapes.
-        sim: state, components of one shape B (B = () for one env, (N,) for N envs).
-        command, previous: 4-tuples of B (or numbers).  periods: int32 of B.
-        wind: 3-tuple of B, world m/s, or ``None``.  latency: int32 of B, or ``None``.
+        sim: state with leaves of a leading batch shape B (B = () for one env, (N,)
+            for N envs), e.g. ``body.pos`` B + (3,).
+        command, previous: B + (4,).  periods: int32, B (or a number).
+        wind: B + (3,) world m/s, or ``None``.  latency: int32 of B, or ``None``.
         interpret: Pallas interpret mode; ``None`` = on the CPU only.
 
     Returns:
-        the state after the agent step, components of shape B.
+        the state after the agent step, leaves shaped as in ``sim``.
     """
     interpret = jax.default_backend() == "cpu" if interpret is None else bool(interpret)
+    batch = jnp.shape(sim.pid.tick)
     leaves, params_def = jax.tree.flatten(p)
     known = [concrete(leaf) for leaf in leaves]
-    traced = [_lanes(leaf) for leaf, c in zip(leaves, known, strict=True) if c is None]
-    bools = [_is_bool(leaf) for leaf, c in zip(leaves, known, strict=True) if c is None]
-    inputs = (sim, command, periods, wind, latency, previous, traced)
+    traced = [leaf for leaf, c in zip(leaves, known, strict=True) if c is None]
+    bools = [_is_bool(leaf) for leaf in traced]
+    inputs = (sim, command, periods, wind, latency, previous)
+    inputs = jax.tree.map(lambda x: _lanes(x, batch), inputs)
+    inputs += ([_lanes(leaf, ()) for leaf in traced],)
     lanes, lanes_def = jax.tree.flatten(inputs)
-    batch = jnp.shape(sim.body.pos[0])
-    flat = tuple(jnp.broadcast_to(jnp.asarray(x), batch) for x in lanes)
-    count = len(jax.tree.leaves(sim))
-    fixed = physics.Schedule(schedule.substeps, schedule.k_min, schedule.k_max)
+    flat = tuple(jnp.broadcast_to(x, batch) for x in lanes)
+    count = len(jax.tree.leaves(inputs[0]))
+    fixed = physics.Schedule(schedule.substeps, schedule.k_min, schedule.k_max, masked_scan=False)
 
     def kernel(*refs):
         values = [r[...] for r in refs[: len(flat)]]
@@ -151,4 +161,4 @@ def hold_action(
             ref[...] = value
 
     out = _folded(lambda xs: _pallas_call(kernel, xs, count, interpret))(flat)
-    return jax.tree.unflatten(jax.tree.structure(sim), out)
+    return _arrays(jax.tree.unflatten(jax.tree.structure(inputs[0]), out))

@@ -89,5 +89,4 @@ def hover_pwm(params: VehicleParams) -> jnp.ndarray:
 def body_wrench(params: VehicleParams, thrust: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """Total body-frame force (N) and torque (N m), each (3,), of the four motor
     thrusts (4,) N (``physics.body_wrench``)."""
-    force, torque = physics.body_wrench(params, physics.split(thrust, 4))
-    return physics.stack(force), physics.stack(torque)
+    return physics.body_wrench(params, thrust)

@@ -13,7 +13,6 @@ import numpy as np
 from flax import struct
 
 from jaxogn.sim import physics
-from jaxogn.sim.physics import split, stack
 from jaxogn.task.variants import (
     VARIANT_FIELDS,
     ObstacleParams,
@@ -227,12 +226,6 @@ def constrain_command(task: TaskParams, command, pos, yaw) -> jnp.ndarray:
     """Zero every velocity component of ``command`` (4,) that would carry the vehicle
     at ``pos`` (3,) m, heading ``yaw`` rad, further outside the flight area, when
     ``task.constrain_actions`` (``physics.constrain_command``)."""
-    out = physics.constrain_command(
-        task.area_low,
-        task.area_high,
-        task.constrain_actions,
-        split(command, 4),
-        split(pos, 3),
-        yaw,
+    return physics.constrain_command(
+        task.area_low, task.area_high, task.constrain_actions, command, pos, yaw
     )
-    return stack(out)
