@@ -6,7 +6,7 @@ vmapped over both, auto-reset on) and one env alone (no vmap), times a jitted
 
 * ``default``: ``EnvParams()`` (physics steps unrolled on accelerators, looped on the CPU),
 * ``unroll_periods``: ``EnvParams(unroll_periods=True)`` (the whole agent step unrolled),
-* ``pallas``: ``EnvParams(rollout="pallas")`` (``jaxogn.pallas_rollout``: one kernel per
+* ``pallas``: ``EnvParams(rollout="pallas")`` (``jaxogn.sim.pallas_kernel``: one kernel per
   agent step; Pallas interpret mode on the CPU, so only a functional check there),
 
 compile time apart, one warm-up call, then the median of ``--repeats`` calls (each ended

@@ -3,10 +3,11 @@
 Public modules (pure functions over pytrees; the README's "Layout" says what each
 room may import):
 
+- ``jaxogn.sim.physics``: the physics, written once (component form);
+  ``jaxogn.sim.pallas_kernel``: its executor as one GPU kernel per agent step.
 - ``jaxogn.sim.vehicle``, ``jaxogn.sim.dynamics``, ``jaxogn.sim.mjx_backend``: the
-  vehicle and its physics.
-- ``jaxogn.pid``: the firmware's cascaded PID; ``jaxogn.pallas_rollout``: an agent
-  step's physics as one GPU kernel.
+  vehicle, its rigid body, MuJoCo XLA.
+- ``jaxogn.pid``: the firmware's cascaded PID.
 - ``jaxogn.task.params``, ``jaxogn.task.sensors``, ``jaxogn.task.reward``: the task.
 - ``jaxogn.env``: the OGN env (reset/step); ``jaxogn.envs.wrappers``,
   ``jaxogn.envs.expert``, ``jaxogn.envs.gym_env``: its front ends.

@@ -127,7 +127,7 @@ def assert_same_sim(got, want):
 def test_sim_of_round_trip(build):
     sims, _, _ = cases(PARAMS, build, 0)
     same = env.sim_of(sims)
-    assert isinstance(same, physics.Sim) and len(jax.tree.leaves(same)) == 23
+    assert isinstance(same, physics.Sim) and len(jax.tree.leaves(same)) == 24
     jax.tree.map(np.testing.assert_array_equal, env.sim_state_of(same), sims)
 
 
