@@ -446,7 +446,6 @@ def test_variant_params_vmap_per_env():
         (lambda: RandomisationParams(mass=(1.2, 1.1)), "RandomisationParams.mass"),
         (lambda: RandomisationParams(latency=(0, 1.5)), "RandomisationParams.latency"),
         (lambda: EnvParams(task=make_task({"randomisation": {"latency": [0, 5]}})), "k_min"),
-        (lambda: EnvParams(task=make_task({"wind": {}}), rollout="pallas"), "rollout 'jax'"),
     ],
 )
 def test_invalid_variant_params_raise_a_clear_value_error(build, field):

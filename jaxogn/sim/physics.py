@@ -5,15 +5,16 @@ gravity, Newton-Euler, semi-implicit Euler), the motors (PWM to thrust, first-or
 lag), the firmware's cascaded PID and mixer, the area constraint and the hold of one
 command over the control periods of an agent step (with the action latency).
 
-*Component form*: every function uses elementwise operations only (no concatenate,
-slicing or indexing of arrays, reductions or dots) on *vectors*, which are either
+*Component form*: no reductions, dots or matrix maths; every function takes and
+builds its vectors component by component, and a vector is either
 
 * arrays of shape (n,) (the vector forms' vectors, under ``vmap`` for many envs): the
   ``lax`` executor (``jaxogn.env``, the reference; it differentiates with ``jax.grad``)
   runs the physics on them, so XLA sees the graph the vector forms always had, or
 * ``Vec``, the tuple of a vector's n components (arrays of any common shape), whose
   arithmetic is per component: the Pallas executor (``jaxogn.sim.pallas_kernel``) runs
-  the same functions on (BLOCK,) lane vectors inside one kernel, one env per lane.
+  the same functions on (BLOCK,) lane vectors inside one kernel, one env per lane;
+  on a ``Vec`` every operation is elementwise (its indexing is the tuple's).
 
 A function builds a vector from components with ``vector(components, like)``, in the
 kind of its ``like`` argument (a stack of an array, or a ``Vec``), and applies ``jnp``
@@ -116,10 +117,10 @@ def vector(components, like=None):
 
 
 def join(parts, like=None):
-    """The vector of the components of ``parts`` (vectors, or single components in a
-    ``Vec``-kind join), in the kind of ``like``: ``jnp.concatenate`` for arrays."""
+    """The vector of the components of ``parts`` (vectors and single components), in
+    the kind of ``like``: ``jnp.concatenate`` for arrays."""
     if not isinstance(like, Vec):
-        return jnp.concatenate(parts)
+        return jnp.concatenate([part if jnp.ndim(part) else part[None] for part in parts])
     return Vec(c for part in parts for c in (part if isinstance(part, tuple) else (part,)))
 
 
@@ -320,7 +321,7 @@ def quat_integrate(q, omega, dt):
     norm = jnp.sqrt(safe)
     sinc = jnp.where(sq > _SQ_EPS, jnp.sin(norm) / norm, 1.0 - sq / 6.0)
     cos = jnp.where(sq > _SQ_EPS, jnp.cos(norm), 1.0 - sq / 2.0)
-    dq = join([cos if isinstance(q, Vec) else cos[None], sinc * half], q)
+    dq = join([cos, sinc * half], q)
     out = quat_mul(q, dq)
     return out * jax.lax.rsqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
 
