@@ -57,10 +57,13 @@ def _lanes(x, batch: tuple):
     return physics.split(x, x.shape[-1]) if x.ndim > len(batch) else x
 
 
+def _is_vec(x) -> bool:
+    return isinstance(x, physics.Vec)
+
+
 def _arrays(tree):
     """Inverse of ``_lanes`` over a tree: every ``Vec`` stacked into an array."""
-    is_vec = lambda x: isinstance(x, physics.Vec)  # noqa: E731
-    return jax.tree.map(lambda x: physics.stack(x) if is_vec(x) else x, tree, is_leaf=is_vec)
+    return jax.tree.map(lambda x: physics.stack(x) if _is_vec(x) else x, tree, is_leaf=_is_vec)
 
 
 def _pallas_call(kernel, flat: tuple, count: int, interpret: bool) -> tuple:
