@@ -14,7 +14,8 @@ selected backend: ``analytic`` (default) or ``mjx`` (MuJoCo XLA, ``mjx_backend``
 physics is ``jaxogn.sim.physics`` (component form), run by one of two executors
 (``EnvParams.rollout``): a ``lax`` loop in plain JAX (the reference, differentiable)
 or one Pallas kernel per agent step (``jaxogn.sim.pallas_kernel``); the functions
-here pack the vector state into components and back.
+here move the state between ``SimState`` and the physics' containers (``physics.Sim``,
+the same arrays).
 
 Task variants (wind, moving targets, obstacles, domain randomisation) are fields of
 ``TaskParams`` (``jaxogn.task.variants``), off by default; their per-episode draws are

@@ -1,4 +1,4 @@
-"""The physics of one agent step in component form: the package's only statement of it.
+"""The physics of an agent step in component form: the package's only statement of it.
 
 Quaternion and rotation helpers, the rigid body (drag of the air-relative velocity,
 gravity, Newton-Euler, semi-implicit Euler), the motors (PWM to thrust, first-order
