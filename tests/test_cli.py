@@ -246,10 +246,8 @@ def test_bench_loads_the_checkouts_benchmarks_without_touching_sys_path(
 def test_bench_outside_a_checkout_says_so_in_one_line(
     tmp_path, monkeypatch, capsys, benchmarks_modules
 ):
-    import jaxogn
-
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(jaxogn, "__file__", str(tmp_path / "site" / "jaxogn" / "__init__.py"))
+    monkeypatch.setattr(cli, "package_parent", lambda: tmp_path / "site")
     assert cli.main(["bench", "--quick"]) == cli.EXIT_USAGE
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "not in the wheel" in err and "pip install -e ." in err

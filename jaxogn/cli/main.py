@@ -295,6 +295,11 @@ def _delegated_main(name: str):
     return module.main
 
 
+def package_parent() -> Path:
+    """The folder that holds the ``jaxogn`` package (a checkout's root when editable)."""
+    return Path(__file__).resolve().parents[2]
+
+
 def _benchmarks_main():
     """The ``benchmarks.__main__`` module of a source checkout, loaded from its folder.
 
@@ -306,9 +311,7 @@ def _benchmarks_main():
     import importlib
     import importlib.util
 
-    import jaxogn
-
-    roots = (Path.cwd(), Path(jaxogn.__file__).resolve().parents[1])
+    roots = (Path.cwd(), package_parent())
     folder = next(
         (r / "benchmarks" for r in roots if (r / "benchmarks" / "__main__.py").is_file()), None
     )
