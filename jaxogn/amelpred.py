@@ -4,7 +4,8 @@ AmelPredDet: deterministic encoder, latent transition and projection; InfoNCE be
 the projected prediction z_hat' and the target encoder's z' (in-batch negatives).
 AmelPredSto: Gaussian encoder and projection; KL(target encoder(o') || projection).
 Both implement ``jaxogn.representations.base.Representation``, so any agent composes
-them (``jaxogn.representations.registry.make_representation``).
+them (``jaxogn.representations.registry.make_representation``, from its declaration
+in ``jaxogn.kinds``).
 """
 
 from __future__ import annotations
@@ -18,11 +19,14 @@ import jax.numpy as jnp
 from jaxogn.representations.base import LatentRepresentation
 from jaxogn.representations.losses import diagonal_gaussian_kl, info_nce
 from jaxogn.representations.modules import (
+    LAYER_NORM_EPS,
     DetEncoder,
     GaussianHead,
     Projection,
     StoEncoder,
     Transition,
+    export_det_encoder,
+    export_trunk,
     gaussian_sample,
 )
 
@@ -53,6 +57,10 @@ class AmelPredDet(LatentRepresentation):
         loss, accuracy = info_nce(z_next, z_hat, self.config.temperature)
         return z, loss, {"repr_accuracy": accuracy}
 
+    def export_encoder(self, graph, encoder):
+        """LayerNorm-tanh latent: Trunk, Dense, LayerNorm, tanh."""
+        export_det_encoder(graph, encoder)
+
 
 @dataclasses.dataclass(frozen=True)
 class AmelPredSto(LatentRepresentation):
@@ -72,6 +80,14 @@ class AmelPredSto(LatentRepresentation):
             ),
             "projection": (GaussianHead(c.latent_dim), c.latent_dim),
         }
+
+    def export_encoder(self, graph, encoder):
+        """tanh(mu): Trunk, the Gaussian head's mu columns and their LayerNorm, tanh."""
+        export_trunk(graph, encoder["Trunk_0"])
+        head = encoder["GaussianHead_0"]
+        graph.dense("repr/encoder/GaussianHead_0/Dense_0 [mu]", head["Dense_0"], self.latent_dim)
+        graph.layer_norm("repr/encoder/GaussianHead_0/mu_norm", head["mu_norm"], LAYER_NORM_EPS)
+        graph.add("tanh")
 
     def _min_std(self, hparams: dict | None):
         """sigma's floor: the run's ``repr_min_std`` (traced in a sweep), else the config's."""

@@ -13,7 +13,8 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from jaxogn import protocol as protocols
-from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, OBSERVATIONS, REPRS, Method
+from jaxogn.kinds import ALGORITHMS, REPRESENTATIONS
+from jaxogn.methods import OBSERVATIONS, Method, algorithms, continuous_only, representations
 
 PRESETS = ("paper", "fast", "smoke")
 #: Minutes of training after which the host loop saves a checkpoint, inside a chunk
@@ -52,51 +53,84 @@ TASK_HELP = {
 }
 
 
-#: Per-run hyperparameters: name -> (config section, field); section 'task' is a
-#: ``TaskParams`` field (``TrainConfig.task``, OGN only). ``lr`` is the actor's,
-#: critic's and SAC temperature's Adam rate, ``repr_lr`` the representation's; ``tau``
-#: the actor/critic target rate, ``repr_tau`` the target encoder's; ``repr_coef`` the
-#: representation loss weight; ``gamma`` the discount; ``repr_min_std`` AmelPredSto's
-#: sigma floor. The switches (1 or 0, ``BOOLEAN_HPARAMS``): ``repr_target_sample``
-#: whether AmelPredSto's target features are a sample, ``repr_critic_grad`` whether the
-#: critic's gradient reaches the encoder, ``repr_target_delayed`` whether the target
-#: encoder moves with the actor step, ``repr_separate_samples`` whether AmelPredSto's
-#: critic and loss draw their own samples, ``authors_init`` the authors'
-#: initialisation, and the task's ``success_truncates``, ``authors_reward``,
-#: ``authors_success``, ``still_consecutive`` and ``normalise_obs``
-#: (``jaxogn.protocol``). They are leaves of each run's ``AgentState.hparams`` (not
-#: program constants), so a sweep shares one program.
-HPARAMS = {
-    "lr": ("agent", "lr"),
-    "repr_lr": ("repr", "lr"),
-    "tau": ("agent", "tau"),
-    "repr_tau": ("repr", "tau"),
-    "repr_coef": ("repr", "coef"),
-    "gamma": ("agent", "gamma"),
-    "repr_min_std": ("repr", "min_std"),
-    "repr_target_sample": ("repr", "target_sample"),
-    "repr_critic_grad": ("repr", "critic_grad"),
-    "repr_target_delayed": ("repr", "target_delayed"),
-    "repr_separate_samples": ("repr", "separate_samples"),
-    "authors_init": ("agent", "authors_init"),
-    "success_truncates": ("task", "success_truncates"),
-    "authors_reward": ("task", "authors_reward"),
-    "authors_success": ("task", "authors_success"),
-    "still_consecutive": ("task", "still_consecutive"),
-    "normalise_obs": ("task", "normalise_obs"),
-}
-BOOLEAN_HPARAMS = (
-    "repr_target_sample",
-    "repr_critic_grad",
-    "repr_target_delayed",
-    "repr_separate_samples",
-    "authors_init",
+#: Per-run hyperparameters every run has: name -> (config section, field); section
+#: 'task' is a ``TaskParams`` field (``TrainConfig.task``, OGN only). ``lr`` is the
+#: actor's, critic's and SAC temperature's Adam rate, ``repr_lr`` the representation's;
+#: ``tau`` the actor/critic target rate, ``repr_tau`` the target encoder's;
+#: ``repr_coef`` the representation loss weight; ``gamma`` the discount. The switches (1
+#: or 0, ``BOOLEAN_HPARAMS``): ``repr_critic_grad`` whether the critic's gradient
+#: reaches the encoder, ``repr_target_delayed`` whether the target encoder moves with
+#: the actor step, ``authors_init`` the authors' initialisation, and the task's
+#: ``success_truncates``, ``authors_reward``, ``authors_success``,
+#: ``still_consecutive`` and ``normalise_obs`` (``jaxogn.protocol``). Each
+#: representation kind adds the ``ReprConfig`` fields it reads per run
+#: (``jaxogn.kinds.ReprSpec.hparams``, e.g. AmelPredSto's ``repr_min_std``,
+#: ``repr_target_sample``, ``repr_separate_samples``) after ``gamma``. They are leaves
+#: of each run's ``AgentState.hparams`` (not program constants), so a sweep shares one
+#: program.
+_SHARED_HPARAMS = (
+    ("lr", ("agent", "lr")),
+    ("repr_lr", ("repr", "lr")),
+    ("tau", ("agent", "tau")),
+    ("repr_tau", ("repr", "tau")),
+    ("repr_coef", ("repr", "coef")),
+    ("gamma", ("agent", "gamma")),
+)
+_SHARED_SWITCHES = (
+    ("repr_critic_grad", ("repr", "critic_grad")),
+    ("repr_target_delayed", ("repr", "target_delayed")),
+    ("authors_init", ("agent", "authors_init")),
+)
+#: The task's switches (``TaskParams`` fields, all booleans).
+TASK_SWITCHES = (
     "success_truncates",
     "authors_reward",
     "authors_success",
     "still_consecutive",
     "normalise_obs",
 )
+
+
+def hparam_table() -> dict[str, tuple[str, str]]:
+    """Every per-run hyperparameter: name -> (config section, field), the shared ones
+    and those of the registered representation kinds (``jaxogn.kinds``)."""
+    kinds = dict.fromkeys(f for spec in REPRESENTATIONS.values() for f in spec.hparams)
+    return dict(
+        [
+            *_SHARED_HPARAMS,
+            *((f"repr_{f}", ("repr", f)) for f in kinds),
+            *_SHARED_SWITCHES,
+            *((name, ("task", name)) for name in TASK_SWITCHES),
+        ]
+    )
+
+
+def boolean_hparams() -> tuple[str, ...]:
+    """The hyperparameters that are switches (1 or 0): the bool fields of the table."""
+    defaults = {"agent": AgentConfig(), "repr": ReprConfig()}
+    return tuple(
+        name
+        for name, (section, f) in hparam_table().items()
+        if section == "task" or isinstance(getattr(defaults[section], f), bool)
+    )
+
+
+#: The module's tables, computed from the registry when asked for (``HPARAMS``:
+#: ``hparam_table()``, ``BOOLEAN_HPARAMS``, and ``jaxogn.methods``' ``ALGOS``,
+#: ``REPRS``, ``CONTINUOUS_ONLY_REPRS``).
+_TABLES = {
+    "HPARAMS": hparam_table,
+    "BOOLEAN_HPARAMS": boolean_hparams,
+    "ALGOS": algorithms,
+    "REPRS": representations,
+    "CONTINUOUS_ONLY_REPRS": continuous_only,
+}
+
+
+def __getattr__(name: str):
+    if name in _TABLES:
+        return _TABLES[name]()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class ConfigError(ValueError):
@@ -146,12 +180,10 @@ class ReprConfig:
 
     @staticmethod
     def defaults(kind: str) -> ReprConfig:
-        """The spec's defaults for ``kind`` (TD3-Ni differs from the AmelPred family)."""
-        if kind == "ni":
-            return ReprConfig(
-                kind=kind, latent_dim=50, hidden_dim=512, lr=1e-4, tau=0.005, coef=10.0
-            )
-        return ReprConfig(kind=kind)
+        """The defaults of ``kind``: the class's, overridden by its declaration's
+        (``jaxogn.kinds.ReprSpec.defaults``; TD3-Ni differs from the AmelPred family)."""
+        spec = REPRESENTATIONS.get(kind)
+        return ReprConfig(kind=kind, **(spec.defaults if spec else {}))
 
 
 @dataclass(frozen=True)
@@ -204,23 +236,11 @@ class AgentConfig:
 
     @staticmethod
     def defaults(algo: str, with_repr: bool = False) -> AgentConfig:
-        """The spec's table: SB3 defaults, and TD3's [256, 256] reduction on z."""
-        if algo == "dqn":
-            return AgentConfig(
-                algo=algo,
-                hidden=(64, 64),
-                lr=1e-4,
-                batch_size=32,
-                tau=1.0,
-                train_freq=4,
-                target_update_interval=10_000,
-                max_grad_norm=10.0,
-            )
-        if algo == "sac":
-            return AgentConfig(algo=algo, hidden=(256, 256), lr=3e-4)
-        if algo == "td3":
-            return AgentConfig(algo=algo, hidden=(256, 256) if with_repr else (400, 300))
-        raise ConfigError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
+        """The algorithm's declared defaults (``jaxogn.kinds.AlgoSpec``: SB3's, and
+        TD3's [256, 256] reduction on z)."""
+        _choice("algorithm", algo, algorithms())
+        spec = ALGORITHMS[algo]
+        return AgentConfig(algo=algo, **spec.defaults, **(spec.with_repr if with_repr else {}))
 
 
 @dataclass(frozen=True)
@@ -371,7 +391,7 @@ def hparams_of(
             return float(task[name])
         return float(getattr(sections[section], name))
 
-    return {name: value(s, f) for name, (s, f) in HPARAMS.items()}
+    return {name: value(s, f) for name, (s, f) in hparam_table().items()}
 
 
 def make_config(
@@ -388,8 +408,8 @@ def make_config(
     ``representation`` dicts, run fields as keywords; a ``task`` dict is merged over
     the protocol's task fields). Raises ``ConfigError`` with a one-line reason when the
     result is invalid."""
-    _choice("algorithm", algo, ALGOS)
-    _choice("representation", repr, REPRS)
+    _choice("algorithm", algo, algorithms())
+    _choice("representation", repr, representations())
     p_run, p_agent, p_repr = _preset_fields(preset, algo)
     try:
         proto = protocols.overrides(protocol, algo, repr)
@@ -421,12 +441,12 @@ def _choice(what: str, value, choices) -> None:
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Check a config before any compilation; raise ``ConfigError`` (one line)."""
     a, r = cfg.agent, cfg.repr
-    _choice("algorithm", a.algo, ALGOS)
-    _choice("representation", r.kind, REPRS)
+    _choice("algorithm", a.algo, algorithms())
+    _choice("representation", r.kind, representations())
     _choice("observation", cfg.observation, OBSERVATIONS)
     _choice("backend", cfg.backend, BACKENDS)
     _check_env(cfg)
-    if a.algo == "dqn" and r.kind in CONTINUOUS_ONLY_REPRS:
+    if a.algo == "dqn" and r.kind in continuous_only():
         raise ConfigError(
             f"representation {r.kind!r} needs continuous actions; "
             "it cannot be combined with DQN (use td3 or sac)"
@@ -555,15 +575,16 @@ def check_repr_config(r: ReprConfig) -> ReprConfig:
     if not 0 < r.tau <= 1:
         raise ConfigError(f"repr tau must be in (0, 1], got {r.tau}")
     if r.coef < 0:
-        raise ConfigError(f"representation loss weight (coef) must be >= 0, got {r.coef}")
+        raise ConfigError(f"repr_coef (the representation loss weight) must be >= 0, got {r.coef}")
     _check_switches(r, "repr")
     return r
 
 
 def _check_switches(section_config, section: str) -> None:
     """The ``BOOLEAN_HPARAMS`` of one config section are bools (``ConfigError``)."""
-    for name in BOOLEAN_HPARAMS:
-        where, field = HPARAMS[name]
+    table = hparam_table()
+    for name in boolean_hparams():
+        where, field = table[name]
         value = getattr(section_config, field) if where == section else True
         if not isinstance(value, bool):
             raise ConfigError(f"{field} must be true or false, got {value!r}")

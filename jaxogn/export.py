@@ -34,7 +34,6 @@ import numpy as np
 from jaxogn.agents import Agent, AgentState
 from jaxogn.env import EnvParams
 from jaxogn.export_numpy_loader import forward
-from jaxogn.representations.modules import LAYER_NORM_EPS
 from jaxogn.task.params import DISCRETE_ACTIONS
 from jaxogn.task.sensors import SENSOR_BORESIGHTS, SENSOR_NAMES
 
@@ -42,7 +41,6 @@ FORMATS = ("npz", "onnx")
 FORMAT_VERSION = 1
 ONNX_OPSET = 17
 ONNX_IR_VERSION = 8
-LEAKY_SLOPE = 0.01  # flax's nn.leaky_relu default, as jaxogn.amelpred uses it
 
 
 class ExportError(ValueError):
@@ -95,44 +93,14 @@ class PolicyGraph:
                 self.add(activation)
 
 
-def _encoder(graph: PolicyGraph, agent: Agent, p: dict) -> None:
-    """The online encoder's deterministic acting features (``Representation.encode``)."""
-    kind = agent.repr_config.kind
-    if kind == "none":
-        return
-    if kind == "ni":
-        graph.mlp("repr/encoder", p, "elu")
-        return
-    for i in range(2):  # Trunk
-        graph.dense(f"repr/encoder/Trunk_0/Dense_{i}", p["Trunk_0"][f"Dense_{i}"])
-        graph.add("leaky_relu", slope=LEAKY_SLOPE)
-    if kind in ("amelpred-det", "spr"):
-        graph.dense("repr/encoder/Dense_0", p["Dense_0"])
-        graph.layer_norm("repr/encoder/LayerNorm_0", p["LayerNorm_0"], LAYER_NORM_EPS)
-    elif kind == "amelpred-sto":
-        head = p["GaussianHead_0"]
-        latent = agent.repr.latent_dim
-        graph.dense("repr/encoder/GaussianHead_0/Dense_0 [mu]", head["Dense_0"], latent)
-        graph.layer_norm("repr/encoder/GaussianHead_0/mu_norm", head["mu_norm"], LAYER_NORM_EPS)
-    else:
-        raise ExportError(f"no export for representation {kind!r}")
-    graph.add("tanh")
-
-
 def _layers(agent: Agent, params: dict) -> PolicyGraph:
-    """Encoder and policy head of ``params`` (one seed's ``AgentState.params``)."""
+    """Encoder and policy head of ``params`` (one seed's ``AgentState.params``), as
+    the representation and the algorithm declare them (``export_encoder``,
+    ``export_head``)."""
     params = jax.tree.map(lambda x: np.asarray(x, np.float32), jax.device_get(params))
     graph = PolicyGraph()
-    _encoder(graph, agent, params["repr"].get("encoder", {}))
-    algo = agent.config.algo
-    if algo == "dqn":
-        graph.mlp("critic/MLP_0", params["critic"]["params"]["MLP_0"], "relu")
-        graph.add("argmax")
-        return graph
-    actor = params["actor"]["params"]["MLP_0"]
-    columns = agent.algo.action_dim if algo == "sac" else None
-    graph.mlp("actor/MLP_0", actor, "relu", columns)
-    graph.add("tanh")
+    agent.repr.export_encoder(graph, params["repr"].get("encoder", {}))
+    agent.algo.export_head(graph, params)
     return graph
 
 

@@ -5,8 +5,9 @@
     Method("sac", "none", "tc").slug        # 'sac-tc'
     Method.parse("SAC/TC") == Method.parse("sac-tc") == Method("sac", "none", "tc")
 
-Imports nothing of jaxogn: the config, the grid, the report and the CLI all name
-methods through this module.
+Imports only ``jaxogn.kinds`` (the registered algorithms and representations, whose
+names it reads): the config, the grid, the report and the CLI all name methods through
+this module.
 """
 
 from __future__ import annotations
@@ -14,28 +15,51 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-#: Algorithms and their display names.
-ALGO_NAMES = {"dqn": "DQN", "td3": "TD3", "sac": "SAC"}
-#: Representations and their display suffixes ('' for none).
-REPR_NAMES = {
-    "none": "",
-    "amelpred-det": "AmelPredDet",
-    "amelpred-sto": "AmelPredSto",
-    "spr": "SPR",
-    "ni": "Ni",
-}
-ALGOS = tuple(ALGO_NAMES)
-REPRS = tuple(REPR_NAMES)
+from jaxogn.kinds import ALGORITHMS, REPRESENTATIONS
+
 #: Observations a run trains on: target sensors O_TS (the paper's default) and target
 #: coordinates O_TC (the env also offers 'base', O_base, for research use).
 OBSERVATIONS = ("ts", "tc")
-#: Representations that need continuous actions (an actor) and cannot go with DQN.
-CONTINUOUS_ONLY_REPRS = ("spr", "ni")
 
-_NAME_RE = re.compile(
-    r"^(dqn|td3|sac)(?:-(amelpreddet|amelpredsto|spr|ni))?(?:[/-](tc|ts))?$", re.IGNORECASE
-)
-_REPR_BY_SUFFIX = {v.lower(): k for k, v in REPR_NAMES.items() if v}
+
+def algorithms() -> tuple[str, ...]:
+    """The registered algorithms (``jaxogn.kinds``), in table order."""
+    return tuple(ALGORITHMS)
+
+
+def representations() -> tuple[str, ...]:
+    """The registered representation kinds (``jaxogn.kinds``), in table order."""
+    return tuple(REPRESENTATIONS)
+
+
+def continuous_only() -> tuple[str, ...]:
+    """Representations that need continuous actions (an actor) and cannot go with DQN."""
+    return tuple(k for k, s in REPRESENTATIONS.items() if s.continuous_only)
+
+
+#: The module's tables, read from the registry when asked for (``ALGOS``, ``REPRS``,
+#: ``ALGO_NAMES``: name -> display name, ``REPR_NAMES``: kind -> display suffix,
+#: ``CONTINUOUS_ONLY_REPRS``), so that a kind registered later is in them.
+_TABLES = {
+    "ALGOS": algorithms,
+    "REPRS": representations,
+    "CONTINUOUS_ONLY_REPRS": continuous_only,
+    "ALGO_NAMES": lambda: {n: s.display for n, s in ALGORITHMS.items()},
+    "REPR_NAMES": lambda: {k: s.display for k, s in REPRESENTATIONS.items()},
+}
+
+
+def __getattr__(name: str):
+    if name in _TABLES:
+        return _TABLES[name]()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _name_pattern() -> re.Pattern:
+    """ALGO[-REPR][/TC or -TC] over the registered names, case-insensitive."""
+    algos = "|".join(map(re.escape, ALGORITHMS))
+    suffixes = "|".join(re.escape(s.display) for s in REPRESENTATIONS.values() if s.display)
+    return re.compile(rf"^({algos})(?:-({suffixes}))?(?:[/-](tc|ts))?$", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -52,8 +76,8 @@ class Method:
 
     def __post_init__(self):
         for what, value, choices in (
-            ("algorithm", self.algo, ALGOS),
-            ("representation", self.repr, REPRS),
+            ("algorithm", self.algo, algorithms()),
+            ("representation", self.repr, representations()),
             ("observation", self.obs, OBSERVATIONS),
         ):
             if value not in choices:
@@ -62,9 +86,9 @@ class Method:
     @property
     def name(self) -> str:
         """Display name: 'TD3', 'TD3-AmelPredSto', 'SAC/TC'."""
-        name = ALGO_NAMES[self.algo]
+        name = ALGORITHMS[self.algo].display
         if self.repr != "none":
-            name += "-" + REPR_NAMES[self.repr]
+            name += "-" + REPRESENTATIONS[self.repr].display
         return name + ("/TC" if self.obs == "tc" else "")
 
     @property
@@ -84,20 +108,25 @@ class Method:
 
     def sort_key(self) -> tuple[int, int, int]:
         """Order of the paper's tables: algorithm, then representation, TS before TC."""
-        return ALGOS.index(self.algo), REPRS.index(self.repr), OBSERVATIONS.index(self.obs)
+        return (
+            algorithms().index(self.algo),
+            representations().index(self.repr),
+            OBSERVATIONS.index(self.obs),
+        )
 
     @classmethod
     def parse(cls, text: str) -> Method:
         """A name or a slug, case-insensitive ('TD3-AmelPredSto', 'sac-tc'); a
         ``ValueError`` naming the accepted forms otherwise."""
-        m = _NAME_RE.match(text.strip())
+        m = _name_pattern().match(text.strip())
         if not m:
             raise ValueError(
                 f"unknown method {text!r}; expected ALGO[-REPR][/TC] such as "
                 "'TD3-AmelPredSto', 'SAC/TC' or their slugs 'td3-amelpredsto', 'sac-tc'"
             )
         algo, suffix, obs = m.groups()
-        rep = _REPR_BY_SUFFIX[suffix.lower()] if suffix else "none"
+        by_suffix = {s.display.lower(): k for k, s in REPRESENTATIONS.items() if s.display}
+        rep = by_suffix[suffix.lower()] if suffix else "none"
         return cls(algo.lower(), rep, (obs or "ts").lower())
 
     @classmethod
@@ -143,3 +172,17 @@ COST_TABLE = (
     Method("td3", "amelpred-sto"),
     Method("td3", "ni"),
 )
+
+
+def cost_methods() -> tuple[Method, ...]:
+    """``COST_TABLE``, then every registered representation it does not list, with each
+    algorithm it can go with (``jaxogn cost``'s rows)."""
+    listed = {m.repr for m in COST_TABLE}
+    extra = [
+        Method(algo, kind)
+        for kind, spec in REPRESENTATIONS.items()
+        if kind not in listed
+        for algo, a in ALGORITHMS.items()
+        if not (spec.continuous_only and a.load().discrete)
+    ]
+    return (*COST_TABLE, *extra)

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 from jaxogn.agents.base import Agent, AgentState
-from jaxogn.agents.dqn import DQN
-from jaxogn.agents.sac import SAC
-from jaxogn.agents.td3 import TD3
 from jaxogn.config import AgentConfig, ReprConfig
+from jaxogn.kinds import ALGORITHMS
 from jaxogn.representations.registry import make_representation
 
 __all__ = ["Agent", "AgentState", "make_agent"]
@@ -15,18 +13,14 @@ __all__ = ["Agent", "AgentState", "make_agent"]
 def make_agent(
     agent: AgentConfig, representation: ReprConfig, obs_dim: int, action_dim: int, num_envs: int = 1
 ) -> Agent:
-    """Compose the algorithm of ``agent.algo`` with the representation.
+    """Compose the algorithm of ``agent.algo`` (its class declared in ``jaxogn.kinds``)
+    with the representation.
 
     Args:
         agent, representation: configs.  obs_dim: observation size.
         action_dim: continuous action size (TD3/SAC) or number of actions (DQN).
         num_envs: envs per seed (DQN's target period counts env steps).
     """
-    if agent.algo == "dqn":
-        algo = DQN(agent, action_dim, max(agent.target_update_interval // num_envs, 1))
-    elif agent.algo == "td3":
-        algo = TD3(agent, action_dim)
-    else:
-        algo = SAC(agent, action_dim)
+    algo = ALGORITHMS[agent.algo].load().make(agent, action_dim, num_envs)
     rep = make_representation(representation, obs_dim, action_dim, algo.discrete)
     return Agent(algo=algo, repr=rep, repr_config=representation)

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxogn.config import HPARAMS, AgentConfig, ReprConfig, hparams_of
+from jaxogn.config import AgentConfig, ReprConfig, hparam_table, hparams_of
 from jaxogn.nn import orthogonal_unit_init, torch_linear_init
 from jaxogn.representations.base import Representation
 
@@ -71,6 +71,9 @@ class Algorithm(Protocol):
     actor_period: int | None
     soft_targets: tuple[str, ...]
 
+    @classmethod
+    def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> Algorithm: ...
+    def export_head(self, graph, params: dict) -> None: ...
     def init(self, key, z_dim: int) -> tuple[dict, dict]: ...
     def optimisers(self, hparams: dict) -> dict[str, optax.GradientTransformation]: ...
     def act(self, params: dict, z, key, progress, explore: bool): ...
@@ -134,9 +137,10 @@ class Agent:
         """Fresh parameters, targets (copies) and optimiser states; ``hparams`` (name
         -> scalar, every ``HPARAMS`` name) default to the configs' values."""
         hparams = hparams_of(self.config, self.repr_config) if hparams is None else hparams
-        if set(hparams) != set(HPARAMS):
-            raise ValueError(f"hparams must name {sorted(HPARAMS)}, got {sorted(hparams)}")
-        hparams = {name: jnp.asarray(hparams[name], jnp.float32) for name in HPARAMS}
+        names = hparam_table()
+        if set(hparams) != set(names):
+            raise ValueError(f"hparams must name {sorted(names)}, got {sorted(hparams)}")
+        hparams = {name: jnp.asarray(hparams[name], jnp.float32) for name in names}
         k_algo, k_repr = jax.random.split(key)
         k_authors = jax.random.fold_in(key, 1)
         params, target = self.algo.init(k_algo, self.repr.latent_dim)

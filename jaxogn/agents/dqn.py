@@ -35,6 +35,16 @@ class DQN:
     has_actor: ClassVar[bool] = False
     soft_targets: ClassVar[tuple[str, ...]] = ()
 
+    @classmethod
+    def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> DQN:
+        """From a config: SB3's target period in env steps, counted in iterations."""
+        return cls(config, action_dim, max(config.target_update_interval // num_envs, 1))
+
+    def export_head(self, graph, params: dict) -> None:
+        """The greedy policy's layers: the Q-network's MLP, then argmax."""
+        graph.mlp("critic/MLP_0", params["critic"]["params"]["MLP_0"], "relu")
+        graph.add("argmax")
+
     @property
     def net(self) -> QNetwork:
         return QNetwork(self.config.hidden, self.num_actions)

@@ -24,6 +24,16 @@ class SAC:
     has_actor: ClassVar[bool] = True
     soft_targets: ClassVar[tuple[str, ...]] = ("critic",)
 
+    @classmethod
+    def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> SAC:
+        """From a config (``num_envs`` does not matter to SAC)."""
+        return cls(config, action_dim)
+
+    def export_head(self, graph, params: dict) -> None:
+        """tanh(mean): the actor's MLP with the mean's columns only, then tanh."""
+        graph.mlp("actor/MLP_0", params["actor"]["params"]["MLP_0"], "relu", self.action_dim)
+        graph.add("tanh")
+
     @property
     def actor(self) -> GaussianActor:
         cfg = self.config

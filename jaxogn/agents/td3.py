@@ -24,6 +24,16 @@ class TD3:
     has_actor: ClassVar[bool] = True
     soft_targets: ClassVar[tuple[str, ...]] = ("critic", "actor")
 
+    @classmethod
+    def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> TD3:
+        """From a config (``num_envs`` does not matter to TD3)."""
+        return cls(config, action_dim)
+
+    def export_head(self, graph, params: dict) -> None:
+        """The deterministic actor's layers: its MLP, then tanh."""
+        graph.mlp("actor/MLP_0", params["actor"]["params"]["MLP_0"], "relu")
+        graph.add("tanh")
+
     @property
     def actor(self) -> DeterministicActor:
         return DeterministicActor(self.config.hidden, self.action_dim)

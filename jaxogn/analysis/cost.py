@@ -3,7 +3,8 @@ initialised parameter pytrees (via ``jax.eval_shape``: no arrays are allocated).
 
 Counting as in the paper: *learning* = every network held during training (targets
 included; SAC's scalar temperature is not a network and is left out); *evaluation* =
-encoder + actor + the first Q network (DQN: encoder + Q-network). MACs are the
+encoder (the representation's ``eval_modules``) + actor + the first Q network (DQN:
+encoder + Q-network). MACs are the
 multiply-accumulates of the Dense layers (``in x out`` per kernel, per sample).
 """
 
@@ -15,7 +16,7 @@ import numpy as np
 from jaxogn.agents import make_agent
 from jaxogn.analysis.tables import markdown_table, thousands
 from jaxogn.config import TrainConfig, make_config
-from jaxogn.methods import COST_TABLE
+from jaxogn.methods import cost_methods
 from jaxogn.training.environments import env_params
 
 
@@ -46,7 +47,7 @@ def complexity(config: TrainConfig) -> dict:
         params.get("actor", {}),
         target.get("actor", {}),
     ]
-    encoder = params["repr"].get("encoder", {})
+    encoder = {k: params["repr"][k] for k in agent.repr.eval_modules}
     learn_p, learn_m = np.sum([_count(t) for t in learning], axis=0)
     eval_parts = [
         _count(encoder),
@@ -64,10 +65,11 @@ def complexity(config: TrainConfig) -> dict:
 
 
 def paper_table(observation: str = "ts") -> list[dict]:
-    """Rows for every method of the paper's table (defaults of the spec)."""
+    """Rows for every method of the paper's table (defaults of the spec), then those of
+    representations registered beside the paper's (``methods.cost_methods``)."""
     return [
         complexity(make_config(m.algo, m.repr, "paper", observation=observation))
-        for m in COST_TABLE
+        for m in cost_methods()
     ]
 
 

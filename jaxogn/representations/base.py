@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxogn.config import ConfigError, ReprConfig, check_repr_config
+from jaxogn.config import ConfigError, ReprConfig
 
 
 @struct.dataclass
@@ -68,7 +68,6 @@ class Representation:
                 isinstance(value, numbers.Integral) and not isinstance(value, bool) and value > 0
             ):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        check_repr_config(c)
 
     @property
     def latent_dim(self) -> int:
@@ -96,6 +95,13 @@ class Representation:
     def _forward(self, online, target, obs, action, next_obs, key, hparams=None):
         """(z, loss, extra metrics) from validated (B, n) obs and (B, |A|) float actions."""
         return obs, jnp.zeros((), obs.dtype), {}
+
+    #: The online modules an evaluation policy runs (the cost table's count).
+    eval_modules: ClassVar[tuple[str, ...]] = ()
+
+    def export_encoder(self, graph, encoder: dict) -> None:
+        """Append the layers of ``encode(..., key=None)`` to an export graph
+        (``jaxogn.export.PolicyGraph``) from the encoder's params (NumPy); none here."""
 
     def _apply(self, name: str, params: dict, x):
         """Apply module ``name`` with ``params[name]``."""
@@ -221,9 +227,15 @@ class Representation:
 class LatentRepresentation(Representation):
     """A learned representation: z has ``config.latent_dim`` features."""
 
+    eval_modules: ClassVar[tuple[str, ...]] = ("encoder",)
+
     @property
     def latent_dim(self) -> int:
         return self.config.latent_dim
+
+    def export_encoder(self, graph, encoder):
+        """A learned kind declares its encoder's layers; ``NotImplementedError`` here."""
+        raise NotImplementedError(f"no export for representation {self.config.kind!r}")
 
     def _embed(self, params, obs, key, hparams=None):
         return self._apply("encoder", params, obs)

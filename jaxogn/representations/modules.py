@@ -15,6 +15,24 @@ import jax.numpy as jnp
 from jaxogn.nn import dense
 
 LAYER_NORM_EPS = 1e-5
+#: flax's ``nn.leaky_relu`` slope, as ``Trunk`` uses it.
+LEAKY_SLOPE = 0.01
+
+
+def export_trunk(graph, p: dict) -> None:
+    """``Trunk``'s layers (params ``p``, the encoder's ``Trunk_0``) into an export
+    graph (``jaxogn.export.PolicyGraph``)."""
+    for i in range(2):
+        graph.dense(f"repr/encoder/Trunk_0/Dense_{i}", p[f"Dense_{i}"])
+        graph.add("leaky_relu", slope=LEAKY_SLOPE)
+
+
+def export_det_encoder(graph, p: dict) -> None:
+    """``DetEncoder``'s layers (its params ``p``) into an export graph."""
+    export_trunk(graph, p["Trunk_0"])
+    graph.dense("repr/encoder/Dense_0", p["Dense_0"])
+    graph.layer_norm("repr/encoder/LayerNorm_0", p["LayerNorm_0"], LAYER_NORM_EPS)
+    graph.add("tanh")
 
 
 class Trunk(nn.Module):

@@ -37,6 +37,10 @@ class Ni(LatentRepresentation):
         z_next = jax.lax.stop_gradient(self._embed(online, next_obs, None))
         return z, squared_l2(z_next_hat, z_next), {}
 
+    def export_encoder(self, graph, encoder):
+        """The ELU MLP."""
+        graph.mlp("repr/encoder", encoder, "elu")
+
     def actor_features(self, online, target, obs, key=None, hparams=None):
         """The actor's input: the online encoder's z, no gradient."""
         return jax.lax.stop_gradient(self._embed(online, self._check_obs(obs, "obs"), None))

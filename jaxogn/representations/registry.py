@@ -1,31 +1,24 @@
-"""The representation of a ``ReprConfig``: the one place kinds map to classes."""
+"""The representation of a ``ReprConfig``: its kind's class, from the declarations of
+``jaxogn.kinds``."""
 
 from __future__ import annotations
 
-from jaxogn.amelpred import AmelPredDet, AmelPredSto
-from jaxogn.config import ConfigError, ReprConfig
-from jaxogn.methods import CONTINUOUS_ONLY_REPRS, REPRS
+from jaxogn.config import ConfigError, ReprConfig, check_repr_config
+from jaxogn.kinds import REPRESENTATIONS
 from jaxogn.representations.base import Representation
-from jaxogn.representations.ni import Ni
-from jaxogn.representations.spr import SPR
-
-KINDS = {
-    "none": Representation,
-    "amelpred-det": AmelPredDet,
-    "amelpred-sto": AmelPredSto,
-    "spr": SPR,
-    "ni": Ni,
-}
 
 
 def make_representation(
     config: ReprConfig, obs_dim: int, action_dim: int, discrete: bool
 ) -> Representation:
-    """The representation of ``config.kind``; ``ConfigError`` on a bad combination."""
-    if config.kind not in KINDS:
+    """The representation of ``config.kind``; ``ConfigError`` on a bad combination or
+    invalid settings (``check_repr_config``, for configs built by hand)."""
+    spec = REPRESENTATIONS.get(config.kind)
+    if spec is None:
         raise ConfigError(
-            f"unknown representation {config.kind!r}; choose one of {', '.join(REPRS)}"
+            f"unknown representation {config.kind!r}; choose one of {', '.join(REPRESENTATIONS)}"
         )
-    if discrete and config.kind in CONTINUOUS_ONLY_REPRS:
+    if discrete and spec.continuous_only:
         raise ConfigError(f"representation {config.kind!r} needs continuous actions")
-    return KINDS[config.kind](config, obs_dim, action_dim, bool(discrete))
+    check_repr_config(config)
+    return spec.load()(config, obs_dim, action_dim, bool(discrete))

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from jaxogn.nn import dense
 from jaxogn.representations.base import LatentRepresentation
 from jaxogn.representations.losses import normalised_l2
-from jaxogn.representations.modules import DetEncoder, Projection, Transition
+from jaxogn.representations.modules import DetEncoder, Projection, Transition, export_det_encoder
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,3 +41,7 @@ class SPR(LatentRepresentation):
         y = self._apply("projection", target, self._embed(target, next_obs, None))
         loss = normalised_l2(jax.lax.stop_gradient(y), y_hat)
         return z, loss, {}
+
+    def export_encoder(self, graph, encoder):
+        """AmelPredDet's encoder: Trunk, Dense, LayerNorm, tanh."""
+        export_det_encoder(graph, encoder)

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from jaxogn.config import HPARAMS, TrainConfig, hparams_of
+from jaxogn.config import TrainConfig, hparams_of
 from jaxogn.training import distributed
 
 
@@ -60,7 +60,7 @@ class RunLayout:
         values = [hparams_of(c.agent, c.repr, c.task) for _, c in self.points]
         per_run = [v for v in values for _ in range(self.num_seeds)]
         per_run += [values[0]] * (self.padded_runs - self.num_runs)
-        return {n: np.asarray([v[n] for v in per_run], np.float32) for n in HPARAMS}
+        return {n: np.asarray([v[n] for v in per_run], np.float32) for n in values[0]}
 
     def shardings(self, state_type: Callable, runs_field: str):
         """Shardings of a state ``state_type(**{runs_field: ..., 'iteration': ...})``:

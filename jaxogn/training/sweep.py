@@ -6,7 +6,7 @@
     points = expand(config, sweep)                # ((label, config), ...) per value
 
 The sweepable values (``SWEEPABLE``) are the per-run hyperparameters of
-``jaxogn.config.HPARAMS``: they live in each run's ``AgentState.hparams``, so
+``jaxogn.config.hparam_table()``: they live in each run's ``AgentState.hparams``, so
 configs that differ only in them share shapes and code. Several names form their
 Cartesian product, in the order given; arms (points separated by ``|``, one value per
 name, ``base`` the config as it is) list the points one by one instead. Run (point p,
@@ -20,10 +20,28 @@ import dataclasses
 import itertools
 import math
 
-from jaxogn.config import BOOLEAN_HPARAMS, HPARAMS, ConfigError, TrainConfig, validate
+from jaxogn.config import ConfigError, TrainConfig, boolean_hparams, hparam_table, validate
 
-SWEEPABLE = tuple(HPARAMS)
-_USAGE = f"expected NAME=V1,V2,... with NAME one of {', '.join(SWEEPABLE)}"
+
+def sweepable() -> tuple[str, ...]:
+    """The names a sweep may change: every per-run hyperparameter (``hparam_table``)."""
+    return tuple(hparam_table())
+
+
+def __getattr__(name: str):
+    if name == "SWEEPABLE":
+        return sweepable()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _usage() -> str:
+    return f"expected NAME=V1,V2,... with NAME one of {', '.join(sweepable())}"
+
+
+def _check_name(name: str) -> None:
+    """``ConfigError`` unless ``name`` is sweepable."""
+    if name not in sweepable():
+        raise ConfigError(f"cannot sweep {name!r}; sweepable: {', '.join(sweepable())}")
 
 
 #: The label of an arm that changes nothing.
@@ -43,14 +61,13 @@ def parse_sweep(text: str) -> dict[str, list[float]] | list[dict[str, float]]:
         return arms
     groups = [g for g in text.replace(";", " ").split() if g]
     if not groups:
-        raise ConfigError(f"empty sweep; {_USAGE}")
+        raise ConfigError(f"empty sweep; {_usage()}")
     sweep: dict[str, list[float]] = {}
     for group in groups:
         name, sep, values = group.partition("=")
         if not sep:
-            raise ConfigError(f"sweep {group!r}: {_USAGE}")
-        if name not in SWEEPABLE:
-            raise ConfigError(f"cannot sweep {name!r}; sweepable: {', '.join(SWEEPABLE)}")
+            raise ConfigError(f"sweep {group!r}: {_usage()}")
+        _check_name(name)
         if name in sweep:
             raise ConfigError(f"sweep names {name!r} twice")
         sweep[name] = [_number(name, v) for v in values.split(",")]
@@ -90,10 +107,9 @@ def check_sweep(sweep: dict | list) -> None:
             raise ConfigError(f"the arms list one point twice: {' | '.join(labels)}")
         return
     if not isinstance(sweep, dict) or not sweep:
-        raise ConfigError(f"empty sweep; {_USAGE}")
+        raise ConfigError(f"empty sweep; {_usage()}")
     for name, values in sweep.items():
-        if name not in SWEEPABLE:
-            raise ConfigError(f"cannot sweep {name!r}; sweepable: {', '.join(SWEEPABLE)}")
+        _check_name(name)
         if not values:
             raise ConfigError(f"sweep {name} has no values")
         for v in values:
@@ -101,7 +117,7 @@ def check_sweep(sweep: dict | list) -> None:
                 raise ConfigError(f"sweep {name}: values must be finite numbers, got {v!r}")
         if len(set(values)) != len(values):
             raise ConfigError(f"sweep {name} lists a value twice: {list(values)}")
-        if name in BOOLEAN_HPARAMS and not set(values) <= {0, 1}:
+        if name in boolean_hparams() and not set(values) <= {0, 1}:
             raise ConfigError(f"sweep {name}: values must be 0 or 1, got {list(values)}")
 
 
@@ -128,9 +144,10 @@ def with_values(config: TrainConfig, values: dict[str, float]) -> TrainConfig:
     """``config`` with the sweepable fields ``values`` replaced (a task switch in
     ``config.task``)."""
     changes: dict[str, dict] = {"agent": {}, "repr": {}, "task": {}}
+    table, switches = hparam_table(), boolean_hparams()
     for name, v in values.items():
-        section, field = HPARAMS[name]
-        changes[section][field] = bool(v) if name in BOOLEAN_HPARAMS else float(v)
+        section, field = table[name]
+        changes[section][field] = bool(v) if name in switches else float(v)
     return dataclasses.replace(
         config,
         agent=dataclasses.replace(config.agent, **changes["agent"]),
@@ -147,10 +164,10 @@ def expand(config: TrainConfig, sweep: dict | list | None) -> tuple[tuple[str, T
     if sweep is None:
         return (("", validate(config)),)
     check_sweep(sweep)
-    swept = names(sweep)
-    if config.repr.kind == "none" and (used := [n for n in swept if HPARAMS[n][0] == "repr"]):
+    swept, table = names(sweep), hparam_table()
+    if config.repr.kind == "none" and (used := [n for n in swept if table[n][0] == "repr"]):
         raise ConfigError(f"sweeping {', '.join(used)} needs a representation (repr is 'none')")
-    if config.env != "ogn" and (used := [n for n in swept if HPARAMS[n][0] == "task"]):
+    if config.env != "ogn" and (used := [n for n in swept if table[n][0] == "task"]):
         raise ConfigError(f"sweeping {', '.join(used)} needs the OGN env (env is {config.env!r})")
     if isinstance(sweep, list):
         combos = sweep
@@ -159,8 +176,6 @@ def expand(config: TrainConfig, sweep: dict | list | None) -> tuple[tuple[str, T
     points = []
     for values in combos:
         name = label(values)
-        if values.get("repr_coef", 0.0) < 0:
-            raise ConfigError(f"sweep {name}: repr_coef must be >= 0")
         try:
             points.append((name, validate(with_values(config, values))))
         except ConfigError as e:

@@ -53,7 +53,7 @@ from jax.sharding import Mesh
 from jaxogn import replay
 from jaxogn.agents import Agent, AgentState, make_agent
 from jaxogn.agents.base import select
-from jaxogn.config import HPARAMS, TrainConfig, hparams_of
+from jaxogn.config import TASK_SWITCHES, TrainConfig, hparams_of
 from jaxogn.env import EnvParams
 from jaxogn.envs.protocol import AutoResetState, Env
 from jaxogn.training import distributed
@@ -257,18 +257,17 @@ class Trainer:
 
     @cached_property
     def swept_task_switches(self) -> tuple[str, ...]:
-        """The task switches (``HPARAMS`` of section 'task') that differ between the
+        """The task switches (``TASK_SWITCHES``) that differ between the
         sweep points; the others stay constants of the program, as without a sweep."""
         values = [hparams_of(c.agent, c.repr, c.task) for _, c in self.points]
-        task = [n for n, (section, _) in HPARAMS.items() if section == "task"]
-        return tuple(n for n in task if len({v[n] for v in values}) > 1)
+        return tuple(n for n in TASK_SWITCHES if len({v[n] for v in values}) > 1)
 
     def run_env(self, hparams: dict):
         """The env params of one run: the OGN task with the run's values of the swept
         task switches (traced) from its ``hparams``; other envs' params as they are."""
         if not isinstance(self.env, EnvParams) or not self.swept_task_switches:
             return self.env
-        switches = {HPARAMS[n][1]: hparams[n] for n in self.swept_task_switches}
+        switches = {n: hparams[n] for n in self.swept_task_switches}
         return self.env.replace(task=self.env.task.replace(**switches))
 
     # ---- one env iteration ------------------------------------------------------------
