@@ -67,7 +67,7 @@ def test_block_gathers_only_the_small_logs(six):
     8 (padded runs) elements."""
     cfg, _, runs = six
     trainer = make_train(cfg, mesh=distributed.make_mesh(4))
-    assert trainer.padded_runs == 8
+    assert trainer.layout.padded_runs == 8
     hlo = trainer.block.lower(runs[4][0]).compile().as_text()
     ops = re.findall(
         r"= (\w+)\[([\d,]*)\][^=]*? (all-gather|all-reduce|all-to-all|"
@@ -91,7 +91,7 @@ def test_padding_never_reaches_the_outputs(six):
     npz = np.load(root / "d4" / "eval" / "step_0000200.npz")
     assert all(npz[k].shape[0] == 6 for k in ("return", "success", "positions", "cause"))
     keys = np.asarray(
-        make_train(cfg, mesh=distributed.make_mesh(4)).run_keys(jax.random.PRNGKey(cfg.seed))
+        make_train(cfg, mesh=distributed.make_mesh(4)).layout.run_keys(jax.random.PRNGKey(cfg.seed))
     )
     np.testing.assert_array_equal(keys[:6], jax.random.split(jax.random.PRNGKey(cfg.seed), 6))
     assert not {tuple(k) for k in keys[6:]} & {tuple(k) for k in keys[:6]}

@@ -59,12 +59,12 @@ def format_bytes(n: float) -> str:
 def check_fits(trainer) -> None:
     """``ConfigError`` (one line) when twice the state of all ``padded_runs`` runs
     exceeds the devices' memory (see module docstring)."""
-    available = device_bytes(list(trainer.mesh.devices.flat))
+    available = device_bytes(list(trainer.layout.mesh.devices.flat))
     if available is None:
         return
     limit, where = available
     per_run = state_bytes(trainer)
-    runs = trainer.padded_runs
+    runs = trainer.layout.padded_runs
     need = 2 * runs * sum(per_run.values())
     if need <= limit:
         return

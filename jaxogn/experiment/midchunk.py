@@ -83,7 +83,8 @@ class PartialCheckpoints:
             return None
         if (step % per_chunk) % trainer.block_iterations:
             return None
-        return step if self.store.saved_runs(step, ("state",)) == trainer.padded_runs else None
+        complete = self.store.saved_runs(step, ("state",)) == trainer.layout.padded_runs
+        return step if complete else None
 
     def restore(self, trainer, step: int) -> Partial:
         """The partial checkpoint at iteration ``step`` in ``trainer``'s layout."""

@@ -72,8 +72,8 @@ def chunk_record(trainer: Trainer, logs: dict, chunk: int, seconds: float) -> di
         "chunk": chunk,
         "step": chunk * cfg.chunk_steps,
         "seconds": seconds,
-        "steps_per_s": cfg.chunk_steps * trainer.num_runs / seconds,
-        "updates_per_s": updates * trainer.num_runs / seconds,
+        "steps_per_s": cfg.chunk_steps * trainer.layout.num_runs / seconds,
+        "updates_per_s": updates * trainer.layout.num_runs / seconds,
         "losses": {k: np.asarray(v).tolist() for k, v in logs["losses"].items()},
         "episodes": np.asarray(logs["episodes"]).tolist(),
         **{m: np.asarray(logs[m]).tolist() for m in trainer.environment.episode_metrics},
@@ -94,9 +94,9 @@ def restore_state(trainer: Trainer, checkpoints: Checkpoints, chunk: int, runs=N
     with other padding, or a sweep of which ``trainer`` is one point) is restored
     replicated (it must fit on one device), then re-laid out with ``take_runs``.
     """
-    runs = tuple(range(trainer.num_runs)) if runs is None else tuple(runs)
+    runs = tuple(range(trainer.layout.num_runs)) if runs is None else tuple(runs)
     saved = checkpoints.saved_runs(chunk)
-    if saved == trainer.padded_runs and runs == tuple(range(trainer.num_runs)):
+    if saved == trainer.layout.padded_runs and runs == tuple(range(trainer.layout.num_runs)):
         return checkpoints.restore(chunk, trainer.abstract_state())
     return trainer.take_runs(checkpoints.restore(chunk, trainer.abstract_state(saved)), runs)
 
@@ -153,7 +153,7 @@ def run(
         outputs = [RunDir(out_dir, config, resume=resume, force=force, writer=writer)]
         checkpoints, root = outputs[0].checkpoints, None
     else:
-        root = SweepDir(out_dir, config, sweep, trainer.points, resume, force, writer)
+        root = SweepDir(out_dir, config, sweep, trainer.layout.points, resume, force, writer)
         outputs, checkpoints = root.runs, root.checkpoints
     partials = midchunk.PartialCheckpoints(checkpoints)
     start, partial_step = (
@@ -161,7 +161,7 @@ def run(
     )
     say = tqdm.write if writer else lambda line: None
     say(f"run directory: {out_dir}")
-    platform = trainer.mesh.devices.flat[0].platform
+    platform = trainer.layout.mesh.devices.flat[0].platform
     if table_line(config, platform) is not None:
         say(f"[{config.method}] {table_line(config, platform)}")
     records = []
@@ -169,7 +169,7 @@ def run(
     def emit(point: int, record):
         outputs[point].log(record)
         if sweep is not None:
-            record = {**record, "sweep": trainer.points[point][0]}
+            record = {**record, "sweep": trainer.layout.points[point][0]}
         records.append(record)
         if on_record is not None:
             on_record(record)
@@ -198,8 +198,8 @@ def run(
             state = interrupt.wait_for(trainer.init)
         for out in outputs:
             out.truncate_after(start)
-        layout = distributed.describe(trainer.mesh, trainer.num_runs, trainer.padded_runs)
-        say(f"[{config.method}] {layout}")
+        lay = trainer.layout
+        say(f"[{config.method}] {distributed.describe(lay.mesh, lay.num_runs, lay.padded_runs)}")
         chunk = start + 1
         iteration = start * config.iterations_per_chunk
         if resumed is not None:
@@ -230,11 +230,11 @@ def run(
             "kind": "compile",
             "chunk": start,
             "seconds": time.perf_counter() - t0,
-            "devices": trainer.mesh.size,
+            "devices": trainer.layout.mesh.size,
             "processes": jax.process_count(),
             "platform": platform,
-            "runs": trainer.num_runs,
-            "padded_runs": trainer.padded_runs,
+            "runs": trainer.layout.num_runs,
+            "padded_runs": trainer.layout.padded_runs,
         }
         for p in range(len(outputs)):
             emit(p, compiled)
@@ -248,7 +248,8 @@ def run(
             logs["updates"] = trainer.chunk_updates(first_iteration)
             seconds = mid.seconds()
             for p in range(len(outputs)):
-                emit(p, chunk_record(trainer, _point(logs, trainer.point_runs(p)), chunk, seconds))
+                mine = _point(logs, trainer.layout.point_runs(p))
+                emit(p, chunk_record(trainer, mine, chunk, seconds))
             bar.set_postfix(
                 steps_s=f"{records[-1]['steps_per_s']:.0f}",
                 ret=f"{np.mean(logs['episode_return']):.1f}",
@@ -259,7 +260,7 @@ def run(
                 interrupt.wait_ready(results)
                 results = distributed.fetch(results)
                 for p, out in enumerate(outputs):
-                    mine = _point(results, trainer.point_runs(p))
+                    mine = _point(results, trainer.layout.point_runs(p))
                     out.save_eval(step, eval_arrays(trainer, mine, step))
                     record = eval_record(trainer, mine, chunk, step)
                     emit(p, record)
@@ -299,7 +300,7 @@ def compiling_line(trainer: Trainer) -> str:
     where = f"cached in {cache}" if cache else "compile cache off"
     return (
         f"compiling the training block ({trainer.block_iterations} iterations of "
-        f"{trainer.padded_runs} runs) and the evaluation ({where})..."
+        f"{trainer.layout.padded_runs} runs) and the evaluation ({where})..."
     )
 
 
@@ -418,9 +419,9 @@ def restore(
         spec = read_sweep(path.parent)
         if path.name not in spec["points"]:
             raise FileNotFoundError(f"{path} is not a point of the sweep in {path.parent}")
-        p = spec["points"].index(path.name)
+        point = trainer.layout.point_runs(spec["points"].index(path.name))
         checkpoints = Checkpoints(path.parent / "checkpoints")
-        runs = range(p * config.num_seeds, (p + 1) * config.num_seeds)
+        runs = range(point.start, point.stop)
     chunk = checkpoints.latest() if chunk is None else chunk
     if chunk is None:
         checkpoints.close()

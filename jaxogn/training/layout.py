@@ -46,7 +46,8 @@ class RunLayout:
         return distributed.padded(self.num_runs, self.mesh)
 
     def point_runs(self, point: int) -> slice:
-        """The runs of sweep point ``point`` (its seeds in order)."""
+        """The runs of sweep point ``point`` (its seeds in order); of any point of a
+        sweep whose points have this layout's seeds (``runner.restore``)."""
         return slice(point * self.num_seeds, (point + 1) * self.num_seeds)
 
     def run_keys(self, key) -> jnp.ndarray:

@@ -194,28 +194,6 @@ class Trainer:
 
     # ---- the run axis (``layout``) -----------------------------------------------------
     @property
-    def points(self) -> tuple[tuple[str, TrainConfig], ...]:
-        return self.layout.points
-
-    @property
-    def mesh(self) -> Mesh:
-        return self.layout.mesh
-
-    @property
-    def num_runs(self) -> int:
-        return self.layout.num_runs
-
-    @property
-    def padded_runs(self) -> int:
-        return self.layout.padded_runs
-
-    def point_runs(self, point: int) -> slice:
-        return self.layout.point_runs(point)
-
-    def run_keys(self, key):
-        return self.layout.run_keys(key)
-
-    @property
     def state_sharding(self) -> TrainState:
         """Shardings of the state: runs split over the mesh, the counter replicated."""
         return self.layout.shardings(TrainState, "seeds")
@@ -245,7 +223,7 @@ class Trainer:
         return SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=k_run)
 
     def _init(self, key) -> TrainState:
-        seeds = jax.vmap(self.init_seed)(self.run_keys(key), self.layout.run_hparams())
+        seeds = jax.vmap(self.init_seed)(self.layout.run_keys(key), self.layout.run_hparams())
         state = TrainState(seeds=seeds, iteration=jnp.zeros((), jnp.int32))
         return jax.lax.with_sharding_constraint(state, self.state_sharding)
 
@@ -259,7 +237,7 @@ class Trainer:
     def swept_task_switches(self) -> tuple[str, ...]:
         """The task switches (``TASK_SWITCHES``) that differ between the
         sweep points; the others stay constants of the program, as without a sweep."""
-        values = [hparams_of(c.agent, c.repr, c.task) for _, c in self.points]
+        values = [hparams_of(c.agent, c.repr, c.task) for _, c in self.layout.points]
         return tuple(n for n in TASK_SWITCHES if len({v[n] for v in values}) > 1)
 
     def run_env(self, hparams: dict):
@@ -474,7 +452,7 @@ class Trainer:
         """``fn(state) -> (state, small outputs)`` jitted: the state keeps its sharding,
         the outputs are replicated (donates the state on accelerators)."""
         donate = (0,) if jax.default_backend() != "cpu" else ()
-        shardings = (self.state_sharding, distributed.replicated(self.mesh))
+        shardings = (self.state_sharding, distributed.replicated(self.layout.mesh))
         return jax.jit(fn, donate_argnums=donate, out_shardings=shardings)
 
     @cached_property
@@ -490,7 +468,7 @@ class Trainer:
     @cached_property
     def evaluate(self):
         """Jitted ``_evaluate`` (results of the real runs, replicated)."""
-        return jax.jit(self._evaluate, out_shardings=distributed.replicated(self.mesh))
+        return jax.jit(self._evaluate, out_shardings=distributed.replicated(self.layout.mesh))
 
 
 def default_block(config: TrainConfig, period: int, backend: str) -> int:
