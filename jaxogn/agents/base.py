@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from jaxogn.agents.optim import adam, apply
 from jaxogn.config import AgentConfig, ReprConfig, hparam_table, hparams_of
 from jaxogn.nn import orthogonal_unit_init, torch_linear_init
 from jaxogn.representations.base import Representation
@@ -60,7 +61,9 @@ class Algorithm(Protocol):
     Attributes:
         config: its settings.
         discrete: whether it acts in a discrete action space.
-        has_actor: whether it has an actor (TD3, SAC) updated by ``actor_update``.
+        has_actor: whether it has an actor (TD3, SAC), trained by its ``actor_steps``:
+            (parameter group, loss) pairs the agent applies in order, each loss
+            ``(group params, params, z, key, metrics so far) -> (loss, metrics)``.
         actor_period: updates per actor step (TD3's policy delay, SAC 1; None: no actor).
         soft_targets: parameter groups whose targets move by Polyak after an actor step.
     """
@@ -80,7 +83,7 @@ class Algorithm(Protocol):
     def td_target(self, params: dict, target: dict, z_next, batch: dict, key, gamma): ...
     def critic_loss(self, critic, z, action, target) -> tuple[Any, dict]: ...
     def actor_due(self, update_index): ...
-    def actor_update(self, params, opt_state, z, key, txs) -> tuple[dict, dict, dict]: ...
+    def actor_steps(self) -> tuple[tuple[str, Any], ...]: ...
     def hard_target_due(self, iteration): ...
 
 
@@ -101,20 +104,6 @@ def select(pred, new, old):
     """``new`` where the scalar ``pred`` holds, else ``old``, leaf by leaf (a masked
     update without a conditional: both sides are computed)."""
     return jax.tree.map(lambda n, o: jnp.where(pred, n, o), new, old)
-
-
-def adam(lr, max_grad_norm: float | None = None) -> optax.GradientTransformation:
-    """Adam, optionally after global-norm clipping; ``lr`` may be traced (a per-run
-    leaf: Adam's state does not depend on it)."""
-    if max_grad_norm is None:
-        return optax.adam(lr)
-    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
-
-
-def apply(tx: optax.GradientTransformation, grads, opt_state, params):
-    """One optimiser step: (new params, new optimiser state)."""
-    updates, opt_state = tx.update(grads, opt_state, params)
-    return optax.apply_updates(params, updates), opt_state
 
 
 @dataclass(frozen=True)
@@ -278,9 +267,13 @@ class Agent:
         txs = self._optimisers(state.hparams)
 
         def step(state: AgentState):
-            params, opt_state, metrics = self.algo.actor_update(
-                state.params, state.opt_state, z, key, txs
-            )
+            params, opt_state, metrics = dict(state.params), dict(state.opt_state), {}
+            for group, loss in self.algo.actor_steps():
+                grads, m = jax.grad(loss, has_aux=True)(params[group], params, z, key, metrics)
+                params[group], opt_state[group] = apply(
+                    txs[group], grads, opt_state[group], params[group]
+                )
+                metrics = {**metrics, **m}
             hp = state.hparams
             target = {
                 **state.target,

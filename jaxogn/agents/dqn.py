@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
-from jaxogn.agents.base import adam
 from jaxogn.agents.networks import QNetwork
+from jaxogn.agents.optim import adam
 from jaxogn.config import AgentConfig
 
 

@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
-from jaxogn.agents.base import adam, apply
 from jaxogn.agents.networks import GaussianActor, TwinCritic, tanh_gaussian_sample
+from jaxogn.agents.optim import adam
 from jaxogn.config import AgentConfig
 
 
@@ -102,16 +102,12 @@ class SAC:
     def alpha_loss(self, log_alpha, logp_mean):
         return losses.alpha_loss(log_alpha, logp_mean, self.target_entropy)
 
-    def actor_update(self, params, opt_state, z, key, txs):
-        """Actor step, then the temperature step on the actor's log-probabilities."""
-        grads, metrics = jax.grad(self.actor_loss, has_aux=True)(params["actor"], params, z, key)
-        actor, opt_actor = apply(txs["actor"], grads, opt_state["actor"], params["actor"])
-        g_alpha = jax.grad(self.alpha_loss)(params["log_alpha"], metrics["logp"])
-        log_alpha, opt_alpha = apply(
-            txs["log_alpha"], g_alpha, opt_state["log_alpha"], params["log_alpha"]
+    def actor_steps(self):
+        """The actor's loss, then the temperature's on the actor's log-probabilities."""
+        return (
+            ("actor", lambda actor, params, z, key, _: self.actor_loss(actor, params, z, key)),
+            ("log_alpha", lambda log_alpha, *_, m: (self.alpha_loss(log_alpha, m["logp"]), {})),
         )
-        params = {**params, "actor": actor, "log_alpha": log_alpha}
-        return params, {**opt_state, "actor": opt_actor, "log_alpha": opt_alpha}, metrics
 
     def hard_target_due(self, iteration):
         return None

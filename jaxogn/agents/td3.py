@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
-from jaxogn.agents.base import adam, apply
 from jaxogn.agents.networks import DeterministicActor, TwinCritic
+from jaxogn.agents.optim import adam
 from jaxogn.config import AgentConfig
 
 
@@ -83,10 +83,9 @@ class TD3:
         loss = losses.td3_actor_loss(q1)
         return loss, {"actor_loss": loss}
 
-    def actor_update(self, params, opt_state, z, key, txs):
-        grads, metrics = jax.grad(self.actor_loss, has_aux=True)(params["actor"], params, z, key)
-        actor, opt_actor = apply(txs["actor"], grads, opt_state["actor"], params["actor"])
-        return {**params, "actor": actor}, {**opt_state, "actor": opt_actor}, metrics
+    def actor_steps(self):
+        """The actor's loss, on the actor."""
+        return (("actor", lambda actor, params, z, key, _: self.actor_loss(actor, params, z, key)),)
 
     def hard_target_due(self, iteration):
         return None
