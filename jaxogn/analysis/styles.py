@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from jaxogn.analysis.figures import Style
-from jaxogn.methods import ALGOS, Method
+from jaxogn.methods import Method, algorithms
 
 #: Fixed colours of the paper's methods, so a method looks the same in every report;
 #: TC runs take a darker shade of their TS algorithm's hue, dashed, with an x marker.
@@ -76,10 +76,10 @@ def default_pairs(methods: Sequence[str]) -> list[tuple[str, str]]:
     """TS vs TC, AmelPredSto vs vanilla and AmelPredDet vs vanilla per algorithm (the
     paper's comparisons), where both runs exist."""
     present = set(methods)
-    candidates = [(Method(a).name, Method(a, obs="tc").name) for a in ALGOS] + [
+    candidates = [(Method(a).name, Method(a, obs="tc").name) for a in algorithms()] + [
         (Method(a, rep).name, Method(a).name)
         for rep in ("amelpred-sto", "amelpred-det")
-        for a in ALGOS
+        for a in algorithms()
     ]
     return [(x, y) for x, y in candidates if x in present and y in present]
 

@@ -13,7 +13,7 @@ from jaxogn.config import (
     TASK_PRESETS,
     ConfigError,
 )
-from jaxogn.methods import ALGOS, OBSERVATIONS, REPRS
+from jaxogn.methods import OBSERVATIONS, algorithms, representations
 from jaxogn.protocol import AUTHORS
 
 EXIT_USAGE = 2
@@ -95,7 +95,7 @@ def preset_default(get) -> str:
     per_preset = {}
     for preset in PRESETS:
         by_value: dict[str, list[str]] = {}
-        for algo in ALGOS:
+        for algo in algorithms():
             by_value.setdefault(_text(get(make_config(algo, "none", preset))), []).append(algo)
         if len(by_value) == 1:
             per_preset[preset] = next(iter(by_value))
@@ -163,11 +163,11 @@ def add_config_flags(p: argparse.ArgumentParser, *, single: bool = True) -> None
     """Flags that select and override a configuration."""
     if single:
         p.add_argument(
-            "--algo", choices=ALGOS, default="td3", help="RL algorithm (default %(default)s)"
+            "--algo", choices=algorithms(), default="td3", help="RL algorithm (default %(default)s)"
         )
         p.add_argument(
             "--repr",
-            choices=REPRS,
+            choices=representations(),
             default="amelpred-sto",
             help="state representation (default %(default)s)",
         )
