@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from jaxogn import protocol as protocols
 from jaxogn.kinds import ALGORITHMS, REPRESENTATIONS
@@ -300,6 +301,15 @@ class TrainConfig:
         """Vectorised env steps (each of ``num_envs`` transitions) per chunk."""
         return self.chunk_steps // self.num_envs
 
+    @cached_property
+    def task_params(self):
+        """The ``TaskParams`` of ``task``, built once per config (``validate`` checks
+        it, ``jaxogn.training.environments.env_params`` uses it); ``TypeError`` or
+        ``ValueError`` for bad overrides."""
+        from jaxogn.task.params import make_task
+
+        return make_task(self.task)
+
     @property
     def method_id(self) -> Method:
         """The ``Method`` of this run (algorithm, representation, observation)."""
@@ -496,7 +506,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ConfigError(
             f"eval_chunks {cfg.eval_chunks} must be increasing and within 1..{cfg.num_chunks}"
         )
-    _check_task(cfg.task)
+    _check_task(cfg)
     _check_protocol(cfg)
     return cfg
 
@@ -590,11 +600,10 @@ def _check_switches(section_config, section: str) -> None:
             raise ConfigError(f"{field} must be true or false, got {value!r}")
 
 
-def _check_task(task: dict) -> None:
-    """Task overrides must name ``TaskParams`` fields and give valid values."""
-    from jaxogn.task.params import make_task
-
+def _check_task(cfg: TrainConfig):
+    """The run's ``TaskParams``: task overrides must name its fields and give valid
+    values (``ConfigError``)."""
     try:
-        make_task(task)
+        return cfg.task_params
     except (TypeError, ValueError) as e:
         raise ConfigError(f"task override: {e}") from None

@@ -21,13 +21,12 @@ from jaxogn.config import ConfigError, TrainConfig, env_family
 from jaxogn.env import EnvParams
 from jaxogn.envs.ogn import OGNEnv
 from jaxogn.envs.protocol import Env, MissingPackage
-from jaxogn.task.params import make_task
 from jaxogn.training.evaluate import NavigationEvaluation, ReturnEvaluation
 
 
 def env_params(config: TrainConfig) -> EnvParams:
     """The OGN env of a run: observation, backend, action type and task (variants too)."""
-    task = make_task(config.task)
+    task = config.task_params
     return EnvParams(
         task=task,
         observation=config.observation,
