@@ -92,22 +92,21 @@ class SAC:
     def actor_due(self, update_index):
         return jnp.ones((), bool)
 
-    def actor_loss(self, actor, params, z, key):
+    def actor_loss(self, actor, params, z, key, metrics=None):
+        """The actor step's loss (``metrics``: the earlier steps', none)."""
         action, logp = self._sample(actor, z, key)
         q = self.critic.apply(params["critic"], z, action)
         alpha = jnp.exp(jax.lax.stop_gradient(params["log_alpha"]))
         loss = losses.sac_actor_loss(q, logp, alpha)
         return loss, {"actor_loss": loss, "logp": jnp.mean(logp), "alpha": alpha}
 
-    def alpha_loss(self, log_alpha, logp_mean):
-        return losses.alpha_loss(log_alpha, logp_mean, self.target_entropy)
+    def alpha_loss(self, log_alpha, params, z, key, metrics):
+        """The temperature step's loss, on the actor step's log-probabilities."""
+        return losses.alpha_loss(log_alpha, metrics["logp"], self.target_entropy), {}
 
     def actor_steps(self):
         """The actor's loss, then the temperature's on the actor's log-probabilities."""
-        return (
-            ("actor", lambda actor, params, z, key, _: self.actor_loss(actor, params, z, key)),
-            ("log_alpha", lambda log_alpha, *_, m: (self.alpha_loss(log_alpha, m["logp"]), {})),
-        )
+        return (("actor", self.actor_loss), ("log_alpha", self.alpha_loss))
 
     def hard_target_due(self, iteration):
         return None

@@ -78,14 +78,15 @@ class TD3:
     def actor_due(self, update_index):
         return (update_index + 1) % self.config.policy_delay == 0
 
-    def actor_loss(self, actor, params, z, key):
+    def actor_loss(self, actor, params, z, key, metrics=None):
+        """The actor step's loss (``metrics``: the earlier steps', none)."""
         q1 = self.critic.apply(params["critic"], z, self.actor.apply(actor, z))[0]
         loss = losses.td3_actor_loss(q1)
         return loss, {"actor_loss": loss}
 
     def actor_steps(self):
         """The actor's loss, on the actor."""
-        return (("actor", lambda actor, params, z, key, _: self.actor_loss(actor, params, z, key)),)
+        return (("actor", self.actor_loss),)
 
     def hard_target_due(self, iteration):
         return None
