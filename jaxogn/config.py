@@ -241,7 +241,7 @@ class AgentConfig:
         TD3's [256, 256] reduction on z)."""
         _choice("algorithm", algo, algorithms())
         spec = ALGORITHMS[algo]
-        return AgentConfig(algo=algo, **spec.defaults, **(spec.with_repr if with_repr else {}))
+        return AgentConfig(algo=algo, **{**spec.defaults, **(spec.with_repr if with_repr else {})})
 
 
 @dataclass(frozen=True)
