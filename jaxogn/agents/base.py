@@ -66,6 +66,8 @@ class Algorithm(Protocol):
             ``(group params, params, z, key, metrics so far) -> (loss, metrics)``.
         actor_period: updates per actor step (TD3's policy delay, SAC 1; None: no actor).
         soft_targets: parameter groups whose targets move by Polyak after an actor step.
+        eval_groups: parameter groups the evaluation policy runs (the cost table's
+            count; of a twin critic, the first).
     """
 
     config: AgentConfig
@@ -73,6 +75,7 @@ class Algorithm(Protocol):
     has_actor: bool
     actor_period: int | None
     soft_targets: tuple[str, ...]
+    eval_groups: tuple[str, ...]
 
     @classmethod
     def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> Algorithm: ...

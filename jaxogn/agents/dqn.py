@@ -34,6 +34,7 @@ class DQN:
     discrete: ClassVar[bool] = True
     has_actor: ClassVar[bool] = False
     soft_targets: ClassVar[tuple[str, ...]] = ()
+    eval_groups: ClassVar[tuple[str, ...]] = ("critic",)
 
     @classmethod
     def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> DQN:

@@ -23,6 +23,7 @@ class SAC:
     discrete: ClassVar[bool] = False
     has_actor: ClassVar[bool] = True
     soft_targets: ClassVar[tuple[str, ...]] = ("critic",)
+    eval_groups: ClassVar[tuple[str, ...]] = ("actor", "critic")
 
     @classmethod
     def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> SAC:

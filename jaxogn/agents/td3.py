@@ -23,6 +23,7 @@ class TD3:
     discrete: ClassVar[bool] = False
     has_actor: ClassVar[bool] = True
     soft_targets: ClassVar[tuple[str, ...]] = ("critic", "actor")
+    eval_groups: ClassVar[tuple[str, ...]] = ("actor", "critic")
 
     @classmethod
     def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> TD3:

@@ -3,7 +3,8 @@ initialised parameter pytrees (via ``jax.eval_shape``: no arrays are allocated).
 
 Counting as in the paper: *learning* = every network held during training (targets
 included; SAC's scalar temperature is not a network and is left out); *evaluation* =
-encoder (the representation's ``eval_modules``) + actor + the first Q network (DQN:
+what the policy runs, as the representation and the algorithm declare it
+(``eval_modules``, ``eval_groups``): encoder + actor + the first Q network (DQN:
 encoder + Q-network). MACs are the
 multiply-accumulates of the Dense layers (``in x out`` per kernel, per sample).
 """
@@ -51,8 +52,7 @@ def complexity(config: TrainConfig) -> dict:
     learn_p, learn_m = np.sum([_count(t) for t in learning], axis=0)
     eval_parts = [
         _count(encoder),
-        _count(params.get("actor", {})),
-        _count(params["critic"], first_of_twin=True),
+        *(_count(params[g], first_of_twin=True) for g in agent.algo.eval_groups),
     ]
     eval_p, eval_m = np.sum(eval_parts, axis=0)
     return {
