@@ -585,7 +585,7 @@ def check_repr_config(r: ReprConfig) -> ReprConfig:
     if not 0 < r.tau <= 1:
         raise ConfigError(f"repr tau must be in (0, 1], got {r.tau}")
     if r.coef < 0:
-        raise ConfigError(f"repr_coef (the representation loss weight) must be >= 0, got {r.coef}")
+        raise ConfigError(f"repr_coef must be >= 0 (the representation loss weight), got {r.coef}")
     _check_switches(r, "repr")
     return r
 
