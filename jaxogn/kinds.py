@@ -5,7 +5,9 @@ defaults (``ReprConfig`` overrides), the ``ReprConfig`` fields it makes sweepabl
 becomes the hyperparameter ``repr_<field>``), whether it needs continuous actions, and
 its class; the class itself says how its encoder exports (``export_encoder``) and which
 of its modules act at evaluation (``eval_modules``, the cost table's count). An
-``AlgoSpec`` does the same for an algorithm. The method name parser
+``AlgoSpec`` does the same for an algorithm, whose class builds itself from a config
+(``make``) and declares its export head (``export_head``) and evaluated parameter groups
+(``eval_groups``). The method name parser
 (``jaxogn.methods``), the config defaults and ``HPARAMS`` (``jaxogn.config``), the
 representation factory (``jaxogn.representations.registry``), export and
 ``jaxogn cost`` all read these tables.
