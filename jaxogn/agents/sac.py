@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
-from jaxogn.agents.base import adam, apply
 from jaxogn.agents.networks import GaussianActor, TwinCritic, tanh_gaussian_sample
+from jaxogn.agents.optim import adam
 from jaxogn.config import AgentConfig
 
 
@@ -23,6 +23,17 @@ class SAC:
     discrete: ClassVar[bool] = False
     has_actor: ClassVar[bool] = True
     soft_targets: ClassVar[tuple[str, ...]] = ("critic",)
+    eval_groups: ClassVar[tuple[str, ...]] = ("actor", "critic")
+
+    @classmethod
+    def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> SAC:
+        """From a config (``num_envs`` does not matter to SAC)."""
+        return cls(config, action_dim)
+
+    def export_head(self, graph, params: dict) -> None:
+        """tanh(mean): the actor's MLP with the mean's columns only, then tanh."""
+        graph.mlp("actor/MLP_0", params["actor"]["params"]["MLP_0"], "relu", self.action_dim)
+        graph.add("tanh")
 
     @property
     def actor(self) -> GaussianActor:
@@ -82,26 +93,21 @@ class SAC:
     def actor_due(self, update_index):
         return jnp.ones((), bool)
 
-    def actor_loss(self, actor, params, z, key):
+    def actor_loss(self, actor, params, z, key, metrics=None):
+        """The actor step's loss (``metrics``: the earlier steps', none)."""
         action, logp = self._sample(actor, z, key)
         q = self.critic.apply(params["critic"], z, action)
         alpha = jnp.exp(jax.lax.stop_gradient(params["log_alpha"]))
         loss = losses.sac_actor_loss(q, logp, alpha)
         return loss, {"actor_loss": loss, "logp": jnp.mean(logp), "alpha": alpha}
 
-    def alpha_loss(self, log_alpha, logp_mean):
-        return losses.alpha_loss(log_alpha, logp_mean, self.target_entropy)
+    def alpha_loss(self, log_alpha, params, z, key, metrics):
+        """The temperature step's loss, on the actor step's log-probabilities."""
+        return losses.alpha_loss(log_alpha, metrics["logp"], self.target_entropy), {}
 
-    def actor_update(self, params, opt_state, z, key, txs):
-        """Actor step, then the temperature step on the actor's log-probabilities."""
-        grads, metrics = jax.grad(self.actor_loss, has_aux=True)(params["actor"], params, z, key)
-        actor, opt_actor = apply(txs["actor"], grads, opt_state["actor"], params["actor"])
-        g_alpha = jax.grad(self.alpha_loss)(params["log_alpha"], metrics["logp"])
-        log_alpha, opt_alpha = apply(
-            txs["log_alpha"], g_alpha, opt_state["log_alpha"], params["log_alpha"]
-        )
-        params = {**params, "actor": actor, "log_alpha": log_alpha}
-        return params, {**opt_state, "actor": opt_actor, "log_alpha": opt_alpha}, metrics
+    def actor_steps(self):
+        """The actor's loss, then the temperature's on the actor's log-probabilities."""
+        return (("actor", self.actor_loss), ("log_alpha", self.alpha_loss))
 
     def hard_target_due(self, iteration):
         return None

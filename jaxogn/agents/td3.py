@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxogn.agents import losses
-from jaxogn.agents.base import adam, apply
 from jaxogn.agents.networks import DeterministicActor, TwinCritic
+from jaxogn.agents.optim import adam
 from jaxogn.config import AgentConfig
 
 
@@ -23,6 +23,17 @@ class TD3:
     discrete: ClassVar[bool] = False
     has_actor: ClassVar[bool] = True
     soft_targets: ClassVar[tuple[str, ...]] = ("critic", "actor")
+    eval_groups: ClassVar[tuple[str, ...]] = ("actor", "critic")
+
+    @classmethod
+    def make(cls, config: AgentConfig, action_dim: int, num_envs: int) -> TD3:
+        """From a config (``num_envs`` does not matter to TD3)."""
+        return cls(config, action_dim)
+
+    def export_head(self, graph, params: dict) -> None:
+        """The deterministic actor's layers: its MLP, then tanh."""
+        graph.mlp("actor/MLP_0", params["actor"]["params"]["MLP_0"], "relu")
+        graph.add("tanh")
 
     @property
     def actor(self) -> DeterministicActor:
@@ -68,15 +79,15 @@ class TD3:
     def actor_due(self, update_index):
         return (update_index + 1) % self.config.policy_delay == 0
 
-    def actor_loss(self, actor, params, z, key):
+    def actor_loss(self, actor, params, z, key, metrics=None):
+        """The actor step's loss (``metrics``: the earlier steps', none)."""
         q1 = self.critic.apply(params["critic"], z, self.actor.apply(actor, z))[0]
         loss = losses.td3_actor_loss(q1)
         return loss, {"actor_loss": loss}
 
-    def actor_update(self, params, opt_state, z, key, txs):
-        grads, metrics = jax.grad(self.actor_loss, has_aux=True)(params["actor"], params, z, key)
-        actor, opt_actor = apply(txs["actor"], grads, opt_state["actor"], params["actor"])
-        return {**params, "actor": actor}, {**opt_state, "actor": opt_actor}, metrics
+    def actor_steps(self):
+        """The actor's loss, on the actor."""
+        return (("actor", self.actor_loss),)
 
     def hard_target_due(self, iteration):
         return None

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from jaxogn.config import HPARAMS, TrainConfig, hparams_of
+from jaxogn.config import TrainConfig, hparams_of
 from jaxogn.training import distributed
 
 
@@ -46,7 +46,8 @@ class RunLayout:
         return distributed.padded(self.num_runs, self.mesh)
 
     def point_runs(self, point: int) -> slice:
-        """The runs of sweep point ``point`` (its seeds in order)."""
+        """The runs of sweep point ``point`` (its seeds in order); of any point of a
+        sweep whose points have this layout's seeds (``runner.restore``)."""
         return slice(point * self.num_seeds, (point + 1) * self.num_seeds)
 
     def run_keys(self, key) -> jnp.ndarray:
@@ -60,7 +61,7 @@ class RunLayout:
         values = [hparams_of(c.agent, c.repr, c.task) for _, c in self.points]
         per_run = [v for v in values for _ in range(self.num_seeds)]
         per_run += [values[0]] * (self.padded_runs - self.num_runs)
-        return {n: np.asarray([v[n] for v in per_run], np.float32) for n in HPARAMS}
+        return {n: np.asarray([v[n] for v in per_run], np.float32) for n in values[0]}
 
     def shardings(self, state_type: Callable, runs_field: str):
         """Shardings of a state ``state_type(**{runs_field: ..., 'iteration': ...})``:
