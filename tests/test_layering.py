@@ -128,8 +128,9 @@ def test_a_room_imports_only_rooms_listed_before_it():
 
 
 def test_the_rooms_that_import_nothing_of_jaxogn():
-    assert not GRAPH["jaxogn.methods"]
-    assert not GRAPH["jaxogn.envs.protocol"]
+    for module in ("jaxogn.kinds", "jaxogn.protocol", "jaxogn.envs.protocol"):
+        assert not GRAPH[module], module
+    assert GRAPH["jaxogn.methods"] == {"jaxogn.kinds"}
 
 
 def test_analysis_never_imports_experiment():
