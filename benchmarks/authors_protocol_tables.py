@@ -1,0 +1,75 @@
+"""The authors'-protocol arms' tables, from the checked-in records.
+
+    python -m benchmarks.authors_protocol_tables [FOLDER]   # writes FOLDER/tables/*.md
+
+``FOLDER`` defaults to the checkout's ``results/findings/authors-protocol``: one folder
+per method (``td3``, ``td3-amelpredsto``) holding one run directory per arm (each the
+point of a ``jaxogn train --sweep`` run, 10 seeds x 90 000 steps, or ``authors-450k``,
+a ``jaxogn train --protocol authors`` run of 10 seeds x 450 000 steps). Each table is
+``jaxogn.analysis.arms``'s: per-seed scores (each seed's mean over the 240 evaluation
+episodes), percentile-bootstrap intervals over seeds, P(X > Y) over seed pairs.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from jaxogn.analysis import arms
+from jaxogn.analysis.tables import markdown_table
+
+FOLDER = Path(__file__).parents[1] / "results" / "findings" / "authors-protocol"
+#: The arms both methods have, in table order: the paper protocol, each authors' field
+#: alone on it, then the whole authors' protocol.
+SHARED = (
+    "paper",
+    "success-truncates",
+    "authors-reward",
+    "authors-success",
+    "still-consecutive",
+    "raw-observation",
+    "authors-init",
+    "batch-128",
+    "authors",
+)
+#: TD3-AmelPredSto's own arms: its two authors' fields and the critic-gradient gate.
+STO_ONLY = ("target-delayed", "separate-samples", "critic-grad-stopped")
+TD3, STO = "td3", "td3-amelpredsto"
+
+
+def _arms(folder: Path, method: str, names: tuple[str, ...]) -> list[arms.Arm]:
+    return [arms.read_arm(folder / method / name) for name in names]
+
+
+def tables(folder: Path) -> dict[str, str]:
+    """File name -> markdown: each method's arms against its paper arm, the ranking of
+    the two methods arm by arm at 90 K, and the whole authors' protocol at 450 K."""
+    out = {}
+    for method, names in ((TD3, SHARED), (STO, SHARED + STO_ONLY)):
+        header, rows = arms.table(
+            _arms(folder, method, names), arms.read_arm(folder / method / "paper")
+        )
+        out[f"{method}-arms.md"] = markdown_table(header, rows)
+    header, rows = arms.ranking(_arms(folder, TD3, SHARED), _arms(folder, STO, SHARED))
+    out["ranking-90k.md"] = markdown_table(header, rows)
+    long_runs = ("authors-450k",)
+    header, rows = arms.ranking(_arms(folder, TD3, long_runs), _arms(folder, STO, long_runs))
+    out["ranking-450k.md"] = markdown_table(header, rows)
+    header, rows = arms.table(
+        _arms(folder, TD3, long_runs) + _arms(folder, STO, long_runs),
+        arms.read_arm(folder / TD3 / "authors-450k"),
+    )
+    out["authors-450k.md"] = markdown_table(header, rows)
+    return {name: text + "\n" for name, text in out.items()}
+
+
+def main(argv=None) -> int:
+    folder = Path((argv if argv is not None else sys.argv[1:] or [FOLDER])[0])
+    (folder / "tables").mkdir(exist_ok=True)
+    for name, text in tables(folder).items():
+        (folder / "tables" / name).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
