@@ -78,10 +78,3 @@ def test_the_command_line_refuses_unpaired_or_ambiguous_requests(tmp_path, capsy
     out = tmp_path / "ranking.md"
     assert arms.main([str(a), "--against", str(b), "--out", str(out)]) == 0
     assert out.read_text().startswith("| arm, TD3 | arm, SAC | seeds |")
-
-
-def test_the_authors_protocol_tables_regenerate_from_the_records():
-    from benchmarks import authors_protocol_tables as tables
-
-    for name, text in tables.tables(tables.FOLDER).items():
-        assert (tables.FOLDER / "tables" / name).read_text() == text, name

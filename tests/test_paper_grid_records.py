@@ -5,7 +5,7 @@ report byte for byte and every figure it embeds.
 The records were trimmed to keep the repository small: each evaluation file keeps its
 per-episode arrays (success, return, path length, final distance, length, cause) and the
 targets and start; the trajectory arrays (positions, yaw, valid) are kept only where a
-figure draws them, at the last checkpoint of the trajectory figures' method (TD3, the
+figure draws them, at the last checkpoint of the trajectory figures' method (TD3-AmelPredDet, the
 highest IQM). This test is what shows that the trim lost nothing the report uses.
 """
 
@@ -27,7 +27,7 @@ from jaxogn.training.evaluate import EPISODE_FIELDS
 GRID = Path(__file__).parents[1] / "results" / "paper-grid"
 METHODS = sorted(p.name for p in GRID.iterdir() if (p / "metrics.jsonl").exists())
 #: The one evaluation file that keeps its trajectories (the report's trajectory figures).
-TRAJECTORIES = GRID / "td3" / "eval" / "step_0450000.npz"
+TRAJECTORIES = GRID / "td3-amelpreddet" / "eval" / "step_0450000.npz"
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_every_figure_of_the_checked_in_report_is_regenerated(regenerated):
     got = {p.name for p in (regenerated / "figures").glob("*.png")}
     assert want and want <= got
     text = (regenerated / "report.md").read_text()
-    assert "TD3 (highest IQM), seed 0, last checkpoint" in text
+    assert "TD3-AmelPredDet (highest IQM), seed 0, last checkpoint" in text
     for name in want:
         assert f"figures/{name}" in text
         with Image.open(regenerated / "figures" / name) as im:

@@ -1,13 +1,14 @@
 """The checked-in tables under ``results/`` regenerate from their records with the
 scripts that wrote them (``benchmarks.variants_table``, ``benchmarks.other_envs_figure``,
-``benchmarks.sto_ablation``), imported as modules. No training: they read JSON only."""
+``benchmarks.sto_ablation``, ``benchmarks.authors_protocol_tables``), imported as
+modules. No training: they read JSON only."""
 
 from __future__ import annotations
 
 import shutil
 from pathlib import Path
 
-from benchmarks import other_envs_figure, sto_ablation, variants_table
+from benchmarks import authors_protocol_tables, other_envs_figure, sto_ablation, variants_table
 
 RESULTS = Path(__file__).parents[1] / "results"
 
@@ -35,3 +36,9 @@ def test_the_sto_ablation_tables_regenerate(tmp_path):
     for name in ("sto_ablation.csv", "sto_ablation_b128.csv"):
         assert (findings / name).read_bytes() == (RESULTS / "findings" / name).read_bytes()
     assert (findings / "sto_ablation.png").stat().st_size > 0
+
+
+def test_the_authors_protocol_tables_regenerate():
+    folder = authors_protocol_tables.FOLDER
+    for name, text in authors_protocol_tables.tables(folder).items():
+        assert (folder / "tables" / name).read_text() == text, name
