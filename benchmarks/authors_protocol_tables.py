@@ -12,6 +12,8 @@ episodes), percentile-bootstrap intervals over seeds, P(X > Y) over seed pairs.
 
 from __future__ import annotations
 
+import json
+import re
 import sys
 from pathlib import Path
 
@@ -35,6 +37,56 @@ SHARED = (
 #: TD3-AmelPredSto's own arms: its two authors' fields and the critic-gradient gate.
 STO_ONLY = ("target-delayed", "separate-samples", "critic-grad-stopped")
 TD3, STO = "td3", "td3-amelpredsto"
+#: The arms that needed a program of their own (batch 128 is a shape).
+BATCH_128 = ("batch-128", "authors")
+
+
+def _log(folder: Path, method: str, name: str) -> Path:
+    """The log of the program that trained arm ``name`` of ``method``."""
+    if (folder / method / name / "train.log").exists():
+        return folder / method / name / "train.log"
+    program = "arms-td3" if method == TD3 else "arms-sto"
+    return folder / "logs" / f"{program}{'-b128' if name in BATCH_128 else ''}.log"
+
+
+def _card(log: Path) -> str:
+    """The device named by a training log's mesh line ('... gpu device (NVIDIA H200) ...')."""
+    found = re.search(r"device \(([^)]+)\)", log.read_text())
+    if not found:
+        raise ValueError(f"{log} names no device")
+    return found.group(1)
+
+
+def runs(folder: Path) -> tuple[list[str], list[list[str]]]:
+    """One row per arm run: method, arm, the program's log, card, commit, seeds, steps,
+    evaluation steps, the protocol string and the sweep's switches."""
+    commit = (folder / "logs" / "commit.txt").read_text().strip()
+    header = ["method", "arm", "log", "card", "commit", "seeds", "steps", "evaluations"]
+    header += ["protocol", "switches"]
+    rows = []
+    for method, names in (
+        (TD3, SHARED + ("authors-450k",)),
+        (STO, SHARED + STO_ONLY + ("authors-450k",)),
+    ):
+        for name in names:
+            config = json.loads((folder / method / name / "config.json").read_text())
+            log = _log(folder, method, name)
+            evals = [c * config["chunk_steps"] // 1000 for c in config["eval_chunks"]]
+            rows.append(
+                [
+                    config["method"].split(" ")[0],
+                    name,
+                    str(log.relative_to(folder)),
+                    _card(log),
+                    commit,
+                    str(config["num_seeds"]),
+                    f"{config['total_steps'] // 1000} K",
+                    ", ".join(f"{e} K" for e in evals),
+                    config["protocol"],
+                    config.get("sweep", "-"),
+                ]
+            )
+    return header, rows
 
 
 def _arms(folder: Path, method: str, names: tuple[str, ...]) -> list[arms.Arm]:
@@ -42,9 +94,10 @@ def _arms(folder: Path, method: str, names: tuple[str, ...]) -> list[arms.Arm]:
 
 
 def tables(folder: Path) -> dict[str, str]:
-    """File name -> markdown: each method's arms against its paper arm, the ranking of
+    """File name -> markdown: every run with its card, commit, seeds and steps, each
+    method's arms against its paper arm, the ranking of
     the two methods arm by arm at 90 K, and the whole authors' protocol at 450 K."""
-    out = {}
+    out = {"runs.md": markdown_table(*runs(folder))}
     for method, names in ((TD3, SHARED), (STO, SHARED + STO_ONLY)):
         header, rows = arms.table(
             _arms(folder, method, names), arms.read_arm(folder / method / "paper")
