@@ -17,7 +17,9 @@
 # its name (td3, sac, dqn, sac-amelpredsto, ...: its record, SEEDS or GRID_SEEDS seeds);
 # arms-sto, arms-td3 (the authors' protocol, one field at a time on the paper's: arms of
 # one compiled sweep each), arms-sto-b128, arms-td3-b128 (batch 128 alone, and the whole
-# authors' protocol), arms-sto-core (six of arms-sto's arms, for a short lease); fast (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
+# authors' protocol), arms-sto-core (six of arms-sto's arms, for a short lease);
+# authors-reward-450k (TD3 and TD3-AmelPredSto under --protocol authors:reward); fast
+# (TD3 and TD3-AmelPredSto, fast preset); ablation (TD3-AmelPredSto sweep:
 # repr_coef x repr_target_sample x repr_min_std); ablation-b128 (repr_coef at batch 128);
 # robustness (the fast runs flown under the other presets and at the stress levels);
 # variants (trained on each, then flown); variant-bench (env cost, expert SR per
@@ -61,10 +63,12 @@ else
     # 80 runs cost 2.6 ms per iteration on an H100 (4.4x 5 seeds): 90 K steps, not 450 K
     ABLATION_RUN="--steps 90000 --eval-chunks 5,10"
 fi
-# what is left (2026-12-16): the DQN family's records came from the CPU, but DQN's GPU
-# time is still wanted; fast and the 8-point ablation are done
-DEFAULT_STEPS=probe,sac,dqn,ablation-b128,sac-amelpredsto,td3-amelpreddet,sac-amelpreddet
-DEFAULT_STEPS+=,td3-spr,sac-spr,td3-ni,td3-tc,sac-tc,fast,robustness,variants,variant-bench,other-envs
+# what is left (2026-12-21): the authors' reward alone at 450 K (the one arm where
+# TD3-AmelPredSto was not behind at 90 K), then the grid; the authors'-protocol arms,
+# td3-amelpreddet, fast and the 8-point ablation are done; the DQN family's records came
+# from the CPU, but DQN's GPU time is still wanted
+DEFAULT_STEPS=authors-reward-450k,probe,sac,sac-amelpredsto,sac-amelpreddet,td3-spr,sac-spr
+DEFAULT_STEPS+=,td3-ni,td3-tc,sac-tc,dqn,ablation-b128,robustness,variants,variant-bench,other-envs
 
 log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
 step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
@@ -186,6 +190,13 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         arms arms-sto-b128 td3 amelpred-sto "base | $ALL$STO_ALL" --protocol authors:batch_size
         ;;
     arms-td3-b128) arms arms-td3-b128 td3 none "base | $ALL" --protocol authors:batch_size ;;
+    authors-reward-450k) # the protocol of an arm that flipped the order, at full length
+        for m in amelpred-sto none; do
+            step "$s-$m" $CLI train --algo td3 --repr "$m" --preset "$PRESET" \
+                --protocol authors:reward --seeds "$SEEDS" $RUN --out "$S/runs/$s-$m" --no-progress
+            pack "$s-$m" "$S/runs/$s-$m" full
+        done
+        ;;
     ablation-b128) # the authors' scripts' batch (other shapes: a program of its own)
         ablate ablation-b128 "repr_coef=1,0" --batch-size 128
         ;;
