@@ -158,6 +158,9 @@ CMDBUF="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN
 CMDBUF+=" --xla_gpu_graph_min_graph_size=1"
 echo "$CMDBUF" >"$S/flags_profile_cmdbuf"
 export XLA_FLAGS=""
+for m in distrax gymnasium rliable; do # the wheels the device lacks: say at once if one is missing
+    python -c "import $m" 2>/dev/null || log "missing module $m: carry its wheel (see the header)"
+done
 for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
     if [ -e "$S/skip_$s" ]; then # a later call may drop what no longer fits the lease
         log "skip $s"
