@@ -26,6 +26,7 @@ from benchmarks.common import machine_info, markdown_table, write_json
 from jaxogn import replay
 from jaxogn.config import make_config
 from jaxogn.envs import wrappers
+from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, REPRS
 from jaxogn.training.trainer import make_train
 
 LAUNCHING_OPS = (
@@ -72,11 +73,14 @@ def count_kernels(hlo_text: str) -> dict[str, int]:
     return counts
 
 
-def timed(fn, *args, repeats: int = 3):
-    """(compile s, median run s, compiled) of ``jax.jit(fn)(*args)``."""
+def timed(fn, *args, repeats: int = 3, run: bool = True):
+    """(compile s, median run s, compiled) of ``jax.jit(fn)(*args)``; ``run=False``
+    compiles only (run s NaN: the HLO counts without the timing)."""
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - t0
+    if not run:
+        return compile_s, float("nan"), compiled
     jax.block_until_ready(compiled(*args))
     runs = []
     for _ in range(repeats):
@@ -103,24 +107,45 @@ def env_only(trainer, iters, seeds, unroll, unroll_periods):
     return timed(run, state, jax.random.PRNGKey(1))
 
 
-def update_only(trainer, iters):
+def update_dues(trainer) -> tuple[bool, ...]:
+    """The actor-step flags of the updates in one fused-loop body (TD3 at the paper
+    preset: (False, True); SAC (True,); DQN (False,)): the updates ``update_only`` runs
+    per loop trip."""
+    sched = trainer.schedule
+    dues = [
+        due
+        for may_update, steps in zip(sched.updates, sched.actor, strict=True)
+        if may_update is not False
+        for due in steps
+    ]
+    return tuple(bool(d) for d in dues)
+
+
+def update_only(trainer, iters, run: bool = True):
+    """The vmapped ``agent.update`` alone on a fixed batch: one loop trip holds the
+    updates of one fused-loop body (``update_dues``) with their static actor steps;
+    ``iters`` trips, so times and counts are per trip."""
     state = trainer.init()
     seeds = state.seeds
+    n = trainer.config.num_seeds
     batch = jax.vmap(lambda b, k: replay.sample(b, k, trainer.config.agent.batch_size))(
-        seeds.buffer, jax.random.split(jax.random.PRNGKey(2), trainer.config.num_seeds)
+        seeds.buffer, jax.random.split(jax.random.PRNGKey(2), n)
     )
+    dues = update_dues(trainer)
 
-    def run(agent, key):
+    def loop(agent, key):
         def body(a, inputs):
             u, k = inputs
-            a, m = jax.vmap(trainer.agent.update, in_axes=(0, 0, 0, None))(
-                a, batch, jax.random.split(k, trainer.config.num_seeds), u
-            )
+            for i, due in enumerate(dues):
+                keys = jax.random.split(jax.random.fold_in(k, i), n)
+                update = lambda a, b, k, u, due=due: trainer.agent.update(a, b, k, u, due)
+                a, m = jax.vmap(update, in_axes=(0, 0, 0, None))(a, batch, keys, u + i)
             return a, m["critic_loss"]
 
-        return jax.lax.scan(body, agent, (jnp.arange(iters), jax.random.split(key, iters)))
+        steps = jnp.arange(iters) * len(dues)
+        return jax.lax.scan(body, agent, (steps, jax.random.split(key, iters)))
 
-    return timed(run, seeds.agent, jax.random.PRNGKey(3))
+    return timed(loop, seeds.agent, jax.random.PRNGKey(3), run=run)
 
 
 #: Train-loop variants of the chunk part: (loop, EnvParams changes).
@@ -133,7 +158,7 @@ CHUNK_VARIANTS = {
 }
 
 
-def chunk(trainer, iters, loop: str, env_changes: dict):
+def chunk(trainer, iters, loop: str, env_changes: dict, run: bool = True):
     """One steady-state chunk (learning from the first iteration) of ``iters``
     iterations, as one compiled block."""
     cfg = dataclasses.replace(
@@ -146,30 +171,56 @@ def chunk(trainer, iters, loop: str, env_changes: dict):
     t = make_train(cfg, loop=loop, block_iterations=iters)
     t = dataclasses.replace(t, env=t.env.replace(**env_changes))
     state = t.init()
-    return timed(t._block, state)
+    return timed(t._block, state, run=run)
 
 
-def _row(part, variant, compile_s, us, kernels):
+def _row(part, variant, compile_s, us, kernels, per_trip):
     return {
         "part": part,
         "variant": variant,
         "compile": compile_s,
         "us": us,
         "kernels": sum(kernels.values()),
+        "per_iteration": sum(kernels.values()) / per_trip,
+        "dots": kernels.get("dot", 0) + kernels.get("custom-call", 0),
     }
+
+
+def methods(spec: str) -> list[str]:
+    """``algo:repr`` pairs of ``--methods``; ``all``: every algorithm with every
+    representation it takes."""
+    if spec != "all":
+        return spec.split(",")
+    return [
+        f"{a}:{r}" for a in ALGOS for r in REPRS if not (a == "dqn" and r in CONTINUOUS_ONLY_REPRS)
+    ]
+
+
+def trip_iterations(trainer, part: str, variant: str) -> int:
+    """Env iterations per loop trip of a measured program: the fused loop's body (and
+    the update part, which runs that body's updates) is ``schedule.period`` iterations,
+    the reference loop's one."""
+    if part == "chunk" and CHUNK_VARIANTS[variant][0] == "reference":
+        return 1
+    return trainer.schedule.period
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--iters", type=int, default=2000)
     p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--methods", default="td3:none,td3:amelpred-sto")
+    p.add_argument("--methods", default="td3:none,td3:amelpred-sto", help="algo:repr,... or all")
     p.add_argument("--variants", default="loop,substeps,all")
     p.add_argument("--parts", default="env,update,chunk")
     p.add_argument(
         "--chunk-variants",
         default="ref,fused",
         help=f"train-loop variants of the chunk: {', '.join(CHUNK_VARIANTS)}",
+    )
+    p.add_argument(
+        "--no-run",
+        action="store_true",
+        help="compile and count only, no timing (the CPU's HLO proxy of the kernel counts)",
     )
     p.add_argument("--out", default=None)
     p.add_argument(
@@ -192,20 +243,22 @@ def main(argv=None) -> int:
         results.append(
             {"part": "env", "variant": name, "compile_s": c, "us_per_iter": per, "kernels": kernels}
         )
-        rows.append(_row("env step", name, c, per, kernels))
-    for method in args.methods.split(","):
+        rows.append(_row("env step", name, c, per, kernels, 1))
+    run = not args.no_run
+    for method in methods(args.methods):
         algo, rep = method.split(":")
         trainer = make_train(make_config(algo, rep, "paper", num_seeds=args.seeds))
-        jobs = [("update", "", lambda t=trainer: update_only(t, args.iters))]
+        jobs = [("update", "", lambda t=trainer: update_only(t, args.iters, run))]
         jobs += [
-            ("chunk", v, lambda t=trainer, v=v: chunk(t, args.iters, *CHUNK_VARIANTS[v]))
+            ("chunk", v, lambda t=trainer, v=v: chunk(t, args.iters, *CHUNK_VARIANTS[v], run))
             for v in args.chunk_variants.split(",")
         ]
         for part, variant, measure in jobs:
             if part not in parts:
                 continue
             c, run_s, compiled = measure()
-            per = run_s / args.iters * 1e6
+            trip = trip_iterations(trainer, part, variant)
+            per = run_s / (args.iters * (trip if part == "update" else 1)) * 1e6
             hlo = compiled.as_text()
             kernels = count_kernels(hlo)
             if args.hlo_dir:
@@ -219,11 +272,13 @@ def main(argv=None) -> int:
                     "variant": variant,
                     "compile_s": c,
                     "us_per_iter": per,
+                    "iterations_per_trip": trip,
                     "kernels": kernels,
+                    "kernels_per_iteration": sum(kernels.values()) / trip,
                     "paper_protocol_s": per * 1e-6 * 450_000,
                 }
             )
-            rows.append(_row(part, f"{method} {variant}".strip(), c, per, kernels))
+            rows.append(_row(part, f"{method} {variant}".strip(), c, per, kernels, trip))
             print(f"{part} {method} {variant}: compile {c:.1f} s, {per:.1f} us/iter", flush=True)
     columns = [
         ("part", "part", "s"),
@@ -231,6 +286,8 @@ def main(argv=None) -> int:
         ("compile", "compile s", ".1f"),
         ("us", "us / iteration", ".1f"),
         ("kernels", "loop-body kernels", "d"),
+        ("per_iteration", "kernels / iteration", ".1f"),
+        ("dots", "of which dots", "d"),
     ]
     print(markdown_table(rows, columns))
     write_json(
