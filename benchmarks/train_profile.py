@@ -2,12 +2,15 @@
 
 Times, each as a jitted ``lax.scan`` of ``--iters`` steps (median of repeats, compile
 separate): the env step alone (5 envs, auto-reset, random actions) for the physics
-unrolling variants; one agent update alone (5 vmapped seeds, fixed batch); and a
-whole train chunk (act, env step, buffer add, update). Also counts the kernels XLA
-emits per loop iteration (fusions, library calls) from the optimised HLO, the
-number that bounds a launch-latency-bound loop.
+unrolling variants; the updates of one fused-loop body alone (5 vmapped seeds, fixed
+batch, the body's static actor steps); and a whole train chunk (act, env step, buffer
+add, update). Also counts the kernels XLA emits per loop trip and per env iteration
+(fusions, library calls) from the optimised HLO, the number that bounds a
+launch-latency-bound loop; ``--no-run`` counts without timing (on the CPU, a proxy:
+CPU-HLO ops are not GPU kernels).
 
     python -m benchmarks.train_profile --iters 2000 --out profile.json
+    python -m benchmarks.train_profile --methods all --parts update --no-run --iters 2
 """
 
 from __future__ import annotations
