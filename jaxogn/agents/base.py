@@ -35,6 +35,7 @@ from flax import struct
 
 from jaxogn.agents.optim import adam, apply
 from jaxogn.config import AgentConfig, ReprConfig, hparam_table, hparams_of
+from jaxogn.flat import polyak
 from jaxogn.nn import orthogonal_unit_init, torch_linear_init
 from jaxogn.representations.base import Representation
 
@@ -88,12 +89,6 @@ class Algorithm(Protocol):
     def actor_due(self, update_index): ...
     def actor_steps(self) -> tuple[tuple[str, Any], ...]: ...
     def hard_target_due(self, iteration): ...
-
-
-def polyak(online, target, tau):
-    """SB3 convention: ``target <- (1 - tau) * target + tau * online`` (optax's
-    ``incremental_update``)."""
-    return optax.incremental_update(online, target, tau)
 
 
 def gradient_gate(x, keep):
@@ -277,13 +272,12 @@ class Agent:
                     txs[group], grads, opt_state[group], params[group]
                 )
                 metrics = {**metrics, **m}
-            hp = state.hparams
-            target = {
-                **state.target,
-                **{
-                    n: polyak(params[n], state.target[n], hp["tau"]) for n in self.algo.soft_targets
-                },
-            }
+            hp, soft = state.hparams, self.algo.soft_targets
+            # every soft target moves at one rate: one Polyak step over all their buffers
+            moved = polyak(
+                {n: params[n] for n in soft}, {n: state.target[n] for n in soft}, hp["tau"]
+            )
+            target = {**state.target, **moved}
             if self.repr.has_target:
                 tau = hp["repr_tau"] * hp["repr_target_delayed"]
                 repr_target = self.repr.update_target(params["repr"], target["repr"], tau)

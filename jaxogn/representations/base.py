@@ -16,10 +16,10 @@ from typing import ClassVar
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
 from jaxogn.config import ConfigError, ReprConfig
+from jaxogn.flat import polyak
 
 
 @struct.dataclass
@@ -196,7 +196,7 @@ class Representation:
     def update_target(self, online: dict, target: dict, tau) -> dict:
         """Polyak, SB3 convention: target <- (1 - tau) target + tau online; ``tau`` is
         the run's ``repr_tau`` (``AgentState.hparams``, traced in a sweep)."""
-        return optax.incremental_update({k: online[k] for k in target}, target, tau)
+        return polyak({k: online[k] for k in target}, target, tau)
 
     # ---- input checks (shapes are static, so these run once at trace time)
 
