@@ -48,6 +48,36 @@ from jaxogn.pid import pid_reset
 from jaxogn.sim.dynamics import RigidBody, euler_to_quat
 from jaxogn.training.trainer import make_train
 
+#: The modules that take longest on one worker (compiling their own programs; measured
+#: with ``--durations`` on the 2-core CPU, 2026-12-18 and 2026-12-21), longest first.
+#: With ``-n 2``, pyproject's addopts hand whole modules to the workers (``--dist
+#: loadscope``: a module's fixtures are built on one worker, not on both) in collection
+#: order (``--no-loadscope-reorder``), so these start first and the run does not end
+#: waiting for one long module that started last; the others follow in file order.
+SLOW_MODULES = (
+    "test_fused_loop.py",
+    "test_train.py",
+    "test_protocol.py",
+    "test_other_envs.py",
+    "test_distributed.py",
+    "test_benchmarks.py",
+    "test_variants_cli.py",
+    "test_cli.py",
+    "test_variants.py",
+    "test_grid.py",
+    "test_sweep.py",
+    "test_agents.py",
+    "test_readme.py",
+    "test_env.py",
+    "test_export.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """``SLOW_MODULES`` first, each module's tests kept together and in their order."""
+    rank = {name: i for i, name in enumerate(SLOW_MODULES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 def pytest_configure(config):
     """Keep compiled XLA programs under the pytest cache so that reruns skip compiling;
