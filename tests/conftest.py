@@ -48,8 +48,8 @@ from jaxogn.pid import pid_reset
 from jaxogn.sim.dynamics import RigidBody, euler_to_quat
 from jaxogn.training.trainer import make_train
 
-#: The modules that take longest on one worker (compiling their own programs; measured
-#: with ``--durations`` on the 2-core CPU, 2026-12-18 and 2026-12-21), longest first.
+#: The modules that take longest on one worker (compiling programs of their own), longest
+#: first: per-module sums of ``--durations=0`` on the 2-core CPU, 2026-12-21 (BENCHMARKS.md).
 #: With ``-n 2``, pyproject's addopts hand whole modules to the workers (``--dist
 #: loadscope``: a module's fixtures are built on one worker, not on both) in collection
 #: order (``--no-loadscope-reorder``), so these start first and the run does not end
@@ -57,19 +57,22 @@ from jaxogn.training.trainer import make_train
 SLOW_MODULES = (
     "test_fused_loop.py",
     "test_train.py",
-    "test_protocol.py",
     "test_other_envs.py",
-    "test_distributed.py",
-    "test_benchmarks.py",
-    "test_variants_cli.py",
-    "test_cli.py",
+    "test_protocol.py",
     "test_variants.py",
-    "test_grid.py",
-    "test_sweep.py",
+    "test_benchmarks.py",
     "test_agents.py",
-    "test_readme.py",
+    "test_distributed.py",
+    "test_representation_training.py",
+    "test_variants_cli.py",
+    "test_grid.py",
     "test_env.py",
+    "test_readme.py",
+    "test_sweep.py",
     "test_export.py",
+    "test_amelpred.py",
+    "test_cli.py",
+    "test_toy_representation.py",
 )
 
 
