@@ -8,7 +8,14 @@ from __future__ import annotations
 import jax
 import numpy as np
 import pytest
-from tiny_runs import TINY_CHUNKS, assert_trees_close, tiny_config, tiny_updates, train_chunks
+from tiny_runs import (
+    LOOP_ROUNDOFF,
+    TINY_CHUNKS,
+    assert_trees_close,
+    tiny_config,
+    tiny_updates,
+    train_chunks,
+)
 
 from jaxogn.config import make_config
 from jaxogn.methods import ALGOS, CONTINUOUS_ONLY_REPRS, REPRS
@@ -101,7 +108,7 @@ def test_fused_loop_equals_the_reference_loop(algo, rep, tiny_training):
     # run's does (ReLU units switching), so the horizon is short. A closed-loop
     # evaluation flight can amplify it to centimetres in a single episode, so
     # evaluation compares the means over episodes.
-    assert_trees_close(_trained(ref), _trained(fused), 1e-4)
+    assert_trees_close(_trained(ref), _trained(fused), LOOP_ROUNDOFF)
     for name in COUNTS:
         for want, got in zip(ref.logs[:TINY_CHUNKS], fused.logs[:TINY_CHUNKS], strict=True):
             if name in want["losses"]:
@@ -125,7 +132,7 @@ def test_fused_loop_with_an_unaligned_schedule_matches():
         runs.append(jax.device_get((logs, state.seeds.agent)))
     assert make_train(config, loop="fused").schedule.period == 1
     assert [int(log["updates"]) for log in runs[0][0]] == [3, 100]
-    assert_trees_close(runs[0], runs[1], 1e-4)
+    assert_trees_close(runs[0], runs[1], LOOP_ROUNDOFF)
 
 
 def test_block_iterations_must_divide_the_chunk():

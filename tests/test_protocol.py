@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tiny_runs import TINY_CHUNKS, assert_trees_close, tiny_config, train_chunks
+from tiny_runs import LOOP_ROUNDOFF, TINY_CHUNKS, assert_trees_close, tiny_config, train_chunks
 
 from jaxogn import env, protocol
 from jaxogn.agents import make_agent
@@ -394,13 +394,30 @@ def test_capped_carries_match_a_plain_rollout():
 
 
 # ---- the paper's protocol, unchanged -------------------------------------------------------
+def _vector_isa() -> str:
+    """The x86 vector instruction set XLA:CPU compiles for on this host ('avx512' or
+    'avx2', from /proc/cpuinfo), else 'unknown'. Its float rounding differs between the
+    two (measured: 4.8e-4 relative in the actor loss after 100 updates), so the
+    first-chunk anchor is kept per instruction set."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text().split()
+    except OSError:
+        return "unknown"
+    return "avx512" if "avx512f" in flags else "avx2" if "avx2" in flags else "unknown"
+
+
 def test_paper_first_chunk_is_what_it_was_before_the_protocol_fields():
     """TD3-AmelPredSto at the paper preset (2 seeds, a 300-step chunk with 100 updates,
     one evaluation), against the numbers the code gave before ``jaxogn.protocol``
-    existed (``tests/data/paper_first_chunk.json``, written at commit acfc589 on the
-    development CPU: bit-identical there; the tolerance leaves room for another CPU's
-    rounding, far below what a changed program gives)."""
-    want = json.loads((DATA / "paper_first_chunk.json").read_text())
+    existed: ``tests/data/paper_first_chunk/<isa>.json``, this config run on the code of
+    commit acfc589 (avx512: an Intel Xeon development CPU, 2026-12-17; avx2: an AMD EPYC,
+    2026-12-21, where acfc589 and today's code give bit-identical numbers). The
+    tolerance is for rounding within one instruction set; across the two the numbers
+    differ by up to 5e-4, and a changed program moves them by far more."""
+    anchor = DATA / "paper_first_chunk" / f"{_vector_isa()}.json"
+    if not anchor.exists():
+        pytest.skip(f"no first-chunk anchor for this CPU ({_vector_isa()}): record {anchor}")
+    want = json.loads(anchor.read_text())
     config = make_config(
         "td3",
         "amelpred-sto",
@@ -455,7 +472,7 @@ def test_fused_loop_equals_the_reference_loop_over_protocol_arms():
         }
         state, logs = train_chunks(trainer, trainer.init(), TINY_CHUNKS)
         runs.append(jax.device_get((logs, state.seeds.agent)))
-    assert_trees_close(runs[0], runs[1], 1e-4)
+    assert_trees_close(runs[0], runs[1], LOOP_ROUNDOFF)
     # the arms differ: the switches reach the env and the agent
     losses = runs[0][0][-1]["losses"]["critic_loss"]
     assert not np.allclose(losses[:2], losses[2:])

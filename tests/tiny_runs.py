@@ -78,6 +78,14 @@ def per_seed(records):
     return np.concatenate(columns, axis=1)
 
 
+#: The two loops' round-off after ~100 updates, relative to a leaf's largest magnitude.
+#: Adam turns round-off in a near-zero gradient into a step of up to the learning rate,
+#: so small leaves (biases) drift most: 4e-3 of the actor's first bias measured on an
+#: AVX2 CPU (AMD EPYC, 2026-12-21; the unaligned schedule), under 1e-4 on the Intel
+#: development CPU. A wrong gate or key moves a leaf by O(1) of its scale.
+LOOP_ROUNDOFF = 1e-2
+
+
 def assert_trees_close(want, got, tol):
     """Every leaf of ``got`` within ``tol`` of ``want``'s, relative to that leaf's largest
     magnitude (round-off scale; a wrong gate or key moves leaves by O(1) of that)."""
