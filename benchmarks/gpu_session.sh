@@ -13,7 +13,8 @@
 # steps alone.
 #
 # Steps (STEPS overrides, comma-separated; DEFAULT_STEPS below is what is left): probe
-# (command buffers on/off, the env at 1 env, seeds 5/40/80); a grid configuration by
+# (command buffers on/off, the env at 1 env, seeds 5/40/80); kernels (the update's
+# kernel count and time per method; PATCH=FILE also on this tree with FILE applied); a grid configuration by
 # its name (td3, sac, dqn, sac-amelpredsto, ...: its record, SEEDS or GRID_SEEDS seeds);
 # arms-sto, arms-td3 (the authors' protocol, one field at a time on the paper's: arms of
 # one compiled sweep each), arms-sto-b128, arms-td3-b128 (batch 128 alone, and the whole
@@ -67,7 +68,7 @@ fi
 # TD3-AmelPredSto was not behind at 90 K), then the grid; the authors'-protocol arms,
 # td3-amelpreddet, fast and the 8-point ablation are done; the DQN family's records came
 # from the CPU, but DQN's GPU time is still wanted
-DEFAULT_STEPS=authors-reward-450k,probe,sac,sac-amelpredsto,sac-amelpreddet,td3-spr,sac-spr
+DEFAULT_STEPS=authors-reward-450k,kernels,sac,sac-amelpredsto,sac-amelpreddet,td3-spr,sac-spr
 DEFAULT_STEPS+=,td3-ni,td3-tc,sac-tc,dqn,ablation-b128,robustness,variants,variant-bench,other-envs
 
 log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
@@ -199,6 +200,21 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
                 --protocol authors:reward --seeds "$SEEDS" $RUN --out "$S/runs/$s-$m" --no-progress
             pack "$s-$m" "$S/runs/$s-$m" full
         done
+        ;;
+    kernels) # issue #33: the update's and fused chunk's kernels and time on this GPU, on
+        # this tree and on it with the raveled-Adam prototype (PATCH, a git patch) applied
+        K="--parts update,chunk --chunk-variants fused --iters $ITERS --seeds 5"
+        step kernels-main python -m benchmarks.train_profile $K \
+            --methods td3:amelpred-sto,td3:none,sac:none,dqn:none --out "$S/json/kernels-main.json"
+        if [ -n "${PATCH:-}" ]; then
+            rm -rf "$S/tree-patched" && cp -r . "$S/tree-patched"
+            (cd "$S/tree-patched" && patch -p1 -s <"$PATCH") &&
+                (cd "$S/tree-patched" && PYTHONPATH="$S/tree-patched:${PYTHONPATH:-}" \
+                    step kernels-patched python -m benchmarks.train_profile $K \
+                    --methods td3:amelpred-sto,td3:none --out "$S/json/kernels-patched.json")
+        fi
+        tar czf "$S/packed/.kernels.part" -C "$S" json logs stages.log
+        mv "$S/packed/.kernels.part" "$S/packed/kernels.tgz"
         ;;
     ablation-b128) # the authors' scripts' batch (other shapes: a program of its own)
         ablate ablation-b128 "repr_coef=1,0" --batch-size 128
