@@ -14,7 +14,8 @@
 #
 # Steps (STEPS overrides, comma-separated; DEFAULT_STEPS below is what is left): probe
 # (command buffers on/off, the env at 1 env, seeds 5/40/80); kernels (the update's
-# kernel count and time per method; PATCH=FILE also on this tree with FILE applied); a grid configuration by
+# kernel count and time per method, the fused loop sampling before the store too;
+# PATCH=FILE also on this tree with FILE applied); a grid configuration by
 # its name (td3, sac, dqn, sac-amelpredsto, ...: its record, SEEDS or GRID_SEEDS seeds);
 # arms-sto, arms-td3 (the authors' protocol, one field at a time on the paper's: arms of
 # one compiled sweep each), arms-sto-b128, arms-td3-b128 (batch 128 alone, and the whole
@@ -206,6 +207,9 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         K="--parts update,chunk --chunk-variants fused --iters $ITERS --seeds 5"
         step kernels-main python -m benchmarks.train_profile $K \
             --methods td3:amelpred-sto,td3:none,sac:none,dqn:none --out "$S/json/kernels-main.json"
+        step kernels-early python -m benchmarks.train_profile --parts chunk \
+            --chunk-variants fused-early --iters "$ITERS" --seeds 5 \
+            --methods td3:amelpred-sto,td3:none --out "$S/json/kernels-early.json"
         if [ -n "${PATCH:-}" ]; then
             rm -rf "$S/tree-patched" && cp -r . "$S/tree-patched"
             (cd "$S/tree-patched" && patch -p1 -s <"$PATCH") &&

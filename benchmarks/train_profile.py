@@ -151,25 +151,31 @@ def update_only(trainer, iters, run: bool = True):
     return timed(loop, seeds.agent, jax.random.PRNGKey(3), run=run)
 
 
-#: Train-loop variants of the chunk part: (loop, EnvParams changes).
+#: Train-loop variants of the chunk part: (loop, EnvParams changes, sample_before_add).
+#: ``fused-early``: the fused loop whose updates sample the buffer before the iteration's
+#: transitions are stored, so they do not wait for its env step.
 CHUNK_VARIANTS = {
-    "ref": ("reference", {}),
-    "fused": ("fused", {}),
-    "fused-pallas": ("fused", {"rollout": "pallas"}),
-    "ref-jax": ("reference", {"rollout": "jax"}),
-    "fused-jax": ("fused", {"rollout": "jax"}),
+    "ref": ("reference", {}, False),
+    "fused": ("fused", {}, False),
+    "fused-early": ("fused", {}, True),
+    "fused-pallas": ("fused", {"rollout": "pallas"}, False),
+    "ref-jax": ("reference", {"rollout": "jax"}, False),
+    "fused-jax": ("fused", {"rollout": "jax"}, False),
 }
 
 
-def chunk(trainer, iters, loop: str, env_changes: dict, run: bool = True):
-    """One steady-state chunk (learning from the first iteration) of ``iters``
-    iterations, as one compiled block."""
+def chunk(trainer, iters, loop: str, env_changes: dict, early: bool, run: bool = True):
+    """One steady-state chunk of ``iters`` iterations, as one compiled block: learning
+    from the first iteration (with ``early``, the sample-before-add order, from the
+    first of the fused body's period, so that the buffer is never empty when sampled)."""
+    period = trainer.schedule.period if early else 0
     cfg = dataclasses.replace(
         trainer.config,
         chunk_steps=iters,
         total_steps=iters * 2,
-        learning_starts=0,
+        learning_starts=period * trainer.config.num_envs,
         eval_chunks=(2,),
+        sample_before_add=early,
     )
     t = make_train(cfg, loop=loop, block_iterations=iters)
     t = dataclasses.replace(t, env=t.env.replace(**env_changes))

@@ -268,6 +268,10 @@ class TrainConfig:
         eval_max_steps: agent steps an OGN evaluation episode may take (the authors'
             cap; an episode still running then counts as not reached); None = the
             whole episode time.
+        sample_before_add: the update of iteration t samples the replay buffer as it
+            was before iteration t's transitions were stored, so that it does not wait
+            for that iteration's env step (the newest transitions become sampleable one
+            iteration later); False (default): SB3's order, store then sample.
         preset: the preset this config came from (for the record).
         protocol: the protocol this config came from (``jaxogn.protocol``: 'paper',
             'authors' or 'authors:FIELD,...'; for the record).
@@ -289,6 +293,7 @@ class TrainConfig:
     eval_chunks: tuple[int, ...] = (5, 10, 20, 35, 50)
     eval_trials: int = 10
     eval_max_steps: int | None = None
+    sample_before_add: bool = False
     preset: str = "paper"
     protocol: str = "paper"
 
@@ -490,6 +495,13 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ConfigError(
             f"learning_starts ({cfg.learning_starts}) > total steps "
             f"({cfg.total_steps}): the agent would never learn"
+        )
+    if not isinstance(cfg.sample_before_add, bool):
+        raise ConfigError(f"sample_before_add must be true or false, got {cfg.sample_before_add!r}")
+    if cfg.sample_before_add and cfg.learning_starts < cfg.num_envs:
+        raise ConfigError(
+            f"sample_before_add needs learning_starts >= num_envs ({cfg.num_envs}), got "
+            f"{cfg.learning_starts}: the first update would sample an empty buffer"
         )
     if a.batch_size > cfg.buffer_capacity:
         raise ConfigError(f"batch size ({a.batch_size}) > buffer capacity ({cfg.buffer_capacity})")

@@ -322,14 +322,21 @@ class Trainer:
             iteration % cfg.agent.train_freq == 0
         )
 
+    def _sampled(self, before, after):
+        """The buffer an iteration's update samples: ``after`` its transitions were
+        stored (SB3's order) or ``before`` (``TrainConfig.sample_before_add``)."""
+        return before if self.config.sample_before_add else after
+
     def _reference_iteration(self, seed: SeedState, iteration):
         """One iteration with ``lax.cond`` gates (the reference and CPU path)."""
+        before = seed.buffer
         seed, k_upd, out = self._env_step(seed, iteration, fused=False)
+        buffer = self._sampled(before, seed.buffer)
         learn = self._learn_gate(iteration)
-        zeros = self._zero_logs(seed.agent, seed.buffer, k_upd, iteration)
+        zeros = self._zero_logs(seed.agent, buffer, k_upd, iteration)
         agent, logs = jax.lax.cond(
             learn,
-            lambda: self._update(seed.agent, seed.buffer, k_upd, iteration, None),
+            lambda: self._update(seed.agent, buffer, k_upd, iteration, None),
             lambda: (seed.agent, zeros),
         )
         return seed.replace(agent=agent), {**out, "updated": learn, "losses": logs}
@@ -341,13 +348,15 @@ class Trainer:
         outs = []
         for j in range(sched.period):
             iteration = first_iteration + j
+            before = seed.buffer
             seed, k_upd, out = self._env_step(seed, iteration, fused=True)
-            zeros = self._zero_logs(seed.agent, seed.buffer, k_upd, iteration)
+            buffer = self._sampled(before, seed.buffer)
+            zeros = self._zero_logs(seed.agent, buffer, k_upd, iteration)
             if sched.updates[j] is False:
                 learn, logs = jnp.zeros((), bool), zeros
             else:
                 learn = self._learn_gate(iteration)
-                new, logs = self._update(seed.agent, seed.buffer, k_upd, iteration, sched.actor[j])
+                new, logs = self._update(seed.agent, buffer, k_upd, iteration, sched.actor[j])
                 seed = seed.replace(agent=select(learn, new, seed.agent))
                 logs = select(learn, logs, zeros)
             outs.append({**out, "updated": learn, "losses": logs})
