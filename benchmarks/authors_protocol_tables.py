@@ -49,6 +49,13 @@ def _log(folder: Path, method: str, name: str) -> Path:
     return folder / "logs" / f"{program}{'-b128' if name in BATCH_128 else ''}.log"
 
 
+def _commit(folder: Path, method: str, name: str) -> str:
+    """The commit that trained arm ``name`` of ``method``: its own ``commit.txt`` (an arm
+    run in a later lease), else the lease's ``logs/commit.txt``."""
+    own = folder / method / name / "commit.txt"
+    return (own if own.exists() else folder / "logs" / "commit.txt").read_text().strip()
+
+
 def _card(log: Path) -> str:
     """The device named by a training log's mesh line ('... gpu device (NVIDIA H200) ...')."""
     found = re.search(r"device \(([^)]+)\)", log.read_text())
@@ -60,7 +67,6 @@ def _card(log: Path) -> str:
 def runs(folder: Path) -> tuple[list[str], list[list[str]]]:
     """One row per arm run: method, arm, the program's log, card, commit, seeds, steps,
     evaluation steps, the protocol string and the sweep's switches."""
-    commit = (folder / "logs" / "commit.txt").read_text().strip()
     header = ["method", "arm", "log", "card", "commit", "seeds", "steps", "evaluations"]
     header += ["protocol", "switches"]
     rows = []
@@ -78,7 +84,7 @@ def runs(folder: Path) -> tuple[list[str], list[list[str]]]:
                     name,
                     str(log.relative_to(folder)),
                     _card(log),
-                    commit,
+                    _commit(folder, method, name),
                     str(config["num_seeds"]),
                     f"{config['total_steps'] // 1000} K",
                     ", ".join(f"{e} K" for e in evals),
