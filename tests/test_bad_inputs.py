@@ -175,13 +175,12 @@ def _start(argv, cwd, **env):
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_render_without_a_gl_library_prints_only_the_hint(finished, tmp_path):
     pytest.importorskip("mujoco")
-    try:
-        import mujoco.osmesa as osmesa
-
-        osmesa.GLContext(4, 4).free()
+    # probed in a process of its own: importing mujoco.osmesa binds PyOpenGL to OSMesa
+    # (PYOPENGL_PLATFORM) for the rest of the process, which would leave later EGL
+    # renders on this worker (test_render) without a backend
+    probe = "import mujoco.osmesa as m; m.GLContext(4, 4).free()"
+    if subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0:
         pytest.skip("OSMesa works here")
-    except Exception:  # noqa: BLE001 - the library is missing: the case under test
-        pass
     npz = next((finished / "eval").iterdir())
     process = _start(["render", str(npz), "--out", "f.gif"], tmp_path, MUJOCO_GL="osmesa")
     _, err = process.communicate(timeout=120)
