@@ -65,8 +65,10 @@ else
     # 80 runs cost 2.6 ms per iteration on an H100 (4.4x 5 seeds): 90 K steps, not 450 K
     ABLATION_RUN="--steps 90000 --eval-chunks 5,10"
 fi
-# what is left (2026-12-21): the authors' reward alone at 450 K (the one arm where
-# TD3-AmelPredSto was not behind at 90 K), then the grid; the authors'-protocol arms,
+# what is left (2026-12-22): the authors' reward alone at 450 K (the one arm where
+# TD3-AmelPredSto was not behind at 90 K), issue #33's kernel counts and orders (run with
+# PATCH=.gpu/d4615fe.patch, made by git format-patch -1 d4615fe, and carry .gpu), then
+# the grid (GRID_SEEDS=5 keeps the checked-in grid's seeds); the authors'-protocol arms,
 # td3-amelpreddet, fast and the 8-point ablation are done; the DQN family's records came
 # from the CPU, but DQN's GPU time is still wanted
 DEFAULT_STEPS=authors-reward-450k,kernels,sac,sac-amelpredsto,sac-amelpreddet,td3-spr,sac-spr
