@@ -214,10 +214,10 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
             --methods td3:amelpred-sto,td3:none --out "$S/json/kernels-early.json"
         if [ -n "${PATCH:-}" ]; then
             rm -rf "$S/tree-patched" && cp -r . "$S/tree-patched"
-            (cd "$S/tree-patched" && patch -p1 -s <"$PATCH") &&
-                (cd "$S/tree-patched" && PYTHONPATH="$S/tree-patched:${PYTHONPATH:-}" \
-                    step kernels-patched python -m benchmarks.train_profile $K \
-                    --methods td3:amelpred-sto,td3:none --out "$S/json/kernels-patched.json")
+            (cd "$S/tree-patched" && patch -p1 -s <"$PATCH" &&
+                PYTHONPATH="$S/tree-patched:${PYTHONPATH:-}" step kernels-patched \
+                python -m benchmarks.train_profile $K --methods td3:amelpred-sto,td3:none \
+                --out "$S/json/kernels-patched.json")
         fi
         tar czf "$S/packed/.kernels.part" -C "$S" json logs stages.log
         mv "$S/packed/.kernels.part" "$S/packed/kernels.tgz"

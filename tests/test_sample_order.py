@@ -44,7 +44,7 @@ def test_the_update_samples_the_buffer_before_the_iterations_transitions(first_u
     got, logs = jax.jit(early._reference_iteration)(seed, FIRST)
     assert bool(logs["updated"])
     # the iteration's parts, composed by hand: its env step stores transition FIRST ...
-    stepped, k_upd, _ = jax.jit(early._env_step, static_argnums=2)(seed, FIRST, False)
+    stepped, _, k_upd, _ = jax.jit(early._env_step, static_argnums=2)(seed, FIRST, False)
     assert int(stepped.buffer.size) == FIRST + 1
     update = jax.jit(early._update, static_argnums=4)
     # ... and the update draws its batch from the FIRST transitions stored before it

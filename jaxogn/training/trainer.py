@@ -289,7 +289,10 @@ class Trainer:
         return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
 
     def _env_step(self, seed: SeedState, iteration, fused: bool):
-        """Act, step the envs, store the transitions; (seed, keys for the update, out)."""
+        """Act, step the envs, store the transitions; (seed, the buffer the iteration's
+        update samples, keys for the update, out). That buffer holds the transitions
+        just stored (SB3's order) or, with ``TrainConfig.sample_before_add``, is the
+        buffer from before them, so that the update need not wait for this env step."""
         cfg = self.config
         key, k_act, k_env, k_upd = jax.random.split(seed.key, 4)
         progress = iteration * cfg.num_envs / cfg.total_steps
@@ -313,8 +316,9 @@ class Trainer:
         )
         agent = self.agent.on_iteration(seed.agent, iteration)
         out = {"done": term | trunc, **{m: info[m] for m in self.environment.episode_metrics}}
+        sampled = seed.buffer if cfg.sample_before_add else buffer
         seed = SeedState(agent=agent, buffer=buffer, env=env_state, obs=obs, key=key)
-        return seed, k_upd, out
+        return seed, sampled, k_upd, out
 
     def _learn_gate(self, iteration):
         cfg = self.config
@@ -322,16 +326,9 @@ class Trainer:
             iteration % cfg.agent.train_freq == 0
         )
 
-    def _sampled(self, before, after):
-        """The buffer an iteration's update samples: ``after`` its transitions were
-        stored (SB3's order) or ``before`` (``TrainConfig.sample_before_add``)."""
-        return before if self.config.sample_before_add else after
-
     def _reference_iteration(self, seed: SeedState, iteration):
         """One iteration with ``lax.cond`` gates (the reference and CPU path)."""
-        before = seed.buffer
-        seed, k_upd, out = self._env_step(seed, iteration, fused=False)
-        buffer = self._sampled(before, seed.buffer)
+        seed, buffer, k_upd, out = self._env_step(seed, iteration, fused=False)
         learn = self._learn_gate(iteration)
         zeros = self._zero_logs(seed.agent, buffer, k_upd, iteration)
         agent, logs = jax.lax.cond(
@@ -348,9 +345,7 @@ class Trainer:
         outs = []
         for j in range(sched.period):
             iteration = first_iteration + j
-            before = seed.buffer
-            seed, k_upd, out = self._env_step(seed, iteration, fused=True)
-            buffer = self._sampled(before, seed.buffer)
+            seed, buffer, k_upd, out = self._env_step(seed, iteration, fused=True)
             zeros = self._zero_logs(seed.agent, buffer, k_upd, iteration)
             if sched.updates[j] is False:
                 learn, logs = jnp.zeros((), bool), zeros
