@@ -15,7 +15,8 @@
 # Steps (STEPS overrides, comma-separated; DEFAULT_STEPS below is what is left):
 # pallas-check (tests/test_pallas_kernel.py on this GPU: the Triton-compiled kernel
 # against the lax executor, which the CPU checks only in interpret mode); probe
-# (command buffers on/off, the env at 1 env, seeds 5/40/80); kernels (the update's
+# (the fused chunk's time, the env at 1 env, seeds 5/10); cmdbuf (the chunk with XLA
+# command buffers on); default-train (the README's main job, timed); kernels (the update's
 # kernel count and time per method, the fused loop sampling before the store too;
 # PATCH=FILE[@VARIANTS],... also on this tree with each FILE applied: update and fused
 # chunk, or the chunk's VARIANTS alone); a grid configuration by
@@ -61,20 +62,23 @@ if [ -n "${SMOKE:-}" ]; then
     PRESET=smoke SEEDS=2 ITERS=20 PSEEDS=2,3 RUN="--steps 1000 --chunk-steps 500 --eval-chunks 2"
     ABLATION_RUN=""
     FAST_RUN="$RUN"
+    MAIN_RUN="--preset smoke $RUN"
 else
-    PRESET=paper SEEDS=${SEEDS:-10} ITERS=2000 PSEEDS=5,40,80 RUN="" FAST_RUN=""
+    # PSEEDS: issue #33's 10 seeds against 5
+    PRESET=paper SEEDS=${SEEDS:-10} ITERS=2000 PSEEDS=5,10 RUN="" FAST_RUN="" MAIN_RUN=""
     # 80 runs cost 2.6 ms per iteration on an H100 (4.4x 5 seeds): 90 K steps, not 450 K
     ABLATION_RUN="--steps 90000 --eval-chunks 5,10"
 fi
-# what is left (2026-12-22, after an H100 lease that ran the authors' reward at 450 K and
-# the kernels step): the Pallas kernel's inputs packed per dtype, checked on the GPU
-# (pallas-check) before anything runs on it; issue #33's env numbers on the Pallas executor (variant-bench: the
-# variants' cost, probe: the env at 1 env and 10 seeds against 5), then the grid
-# (GRID_SEEDS=5 keeps the checked-in grid's seeds); the authors'-protocol arms,
-# td3-amelpreddet, fast and the 8-point ablation are done; the DQN family's records came
-# from the CPU, but DQN's GPU time is still wanted
-DEFAULT_STEPS=pallas-check,variant-bench,probe,sac,sac-amelpredsto,sac-amelpreddet,td3-spr,sac-spr
-DEFAULT_STEPS+=,td3-ni,td3-tc,sac-tc,dqn,ablation-b128,robustness,variants,other-envs
+# what is left (2026-12-22, second lease of the day): the Pallas kernel's packed inputs
+# checked on this GPU (pallas-check) before anything runs on it; issue #33's numbers at
+# 183 kernels per iteration (probe: the chunk, the env at 1 env, 10 seeds against 5;
+# default-train: the README's main job end to end; variant-bench: the variants' cost on
+# the Pallas executor), then the grid's missing configurations (GRID_SEEDS=5 keeps the
+# checked-in grid's seeds); the DQN family's records came from the CPU, but DQN's GPU
+# time is still wanted
+DEFAULT_STEPS=pallas-check,probe,default-train,variant-bench,sac,sac-amelpredsto,td3-spr
+DEFAULT_STEPS+=,td3-ni,sac-amelpreddet,sac-spr,td3-tc,sac-tc,dqn,ablation-b128,robustness
+DEFAULT_STEPS+=,variants,other-envs
 
 log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
 step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
@@ -143,27 +147,9 @@ fly() { # fly NAME RUN TASK: RUN (trained on TASK) evaluated on the other preset
     done
     step "$name.stress" python -m benchmarks.variants_stress "$run"
 }
-choose_flags() { # the faster of the two probes' XLA flags, into $S/xla_flags
-    python - "$S" <<'EOF'
-import json, sys
-s = sys.argv[1]
-us = {}
-for name in ("profile_default", "profile_cmdbuf"):
-    try:
-        rows = json.load(open(f"{s}/json/{name}.json"))["results"]
-        us[name] = next(r["us_per_iter"] for r in rows if r["part"] == "chunk")
-    except (OSError, KeyError, StopIteration, ValueError):
-        pass
-best = min(us, key=us.get) if us else "profile_default"
-open(f"{s}/xla_flags", "w").write(open(f"{s}/flags_{best}").read() if best != "profile_default" else "")
-print(us, "->", best)
-EOF
-}
-
 TASKS=paper,wind,moving-target,obstacles,randomised # the --task presets
 CMDBUF="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL"
 CMDBUF+=" --xla_gpu_graph_min_graph_size=1"
-echo "$CMDBUF" >"$S/flags_profile_cmdbuf"
 export XLA_FLAGS=""
 # the wheels the device lacks: say at once if one is missing (rliable.library imports
 # arch and statsmodels, which a bare ``import rliable`` does not)
@@ -182,16 +168,21 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
         ;;
     probe)
         step profile_default profile profile_default update,chunk
-        XLA_FLAGS="$CMDBUF" step profile_cmdbuf profile profile_cmdbuf chunk
-        step choose_flags choose_flags
-        export XLA_FLAGS="$(cat "$S/xla_flags")"
-        log "XLA_FLAGS=$XLA_FLAGS"
         step env_probe python -m benchmarks.env_kernel_probe --variants default,pallas \
             --steps 500 --seeds 5 --out "$S/json/env_kernel_probe.json"
         step seeds python -m benchmarks.train_throughput --methods td3:amelpred-sto \
             --seeds "$PSEEDS" --iterations "$ITERS" --out "$S/json/seeds.json"
-        tar czf "$S/packed/.probe.part" -C "$S" json logs stages.log xla_flags
+        tar czf "$S/packed/.probe.part" -C "$S" json logs stages.log
         mv "$S/packed/.probe.part" "$S/packed/probe.tgz"
+        ;;
+    cmdbuf) # XLA command buffers on, against profile_default (probe)
+        XLA_FLAGS="$CMDBUF" step profile_cmdbuf profile profile_cmdbuf chunk
+        tar czf "$S/packed/.cmdbuf.part" -C "$S" json/profile_cmdbuf.json logs/profile_cmdbuf.log
+        mv "$S/packed/.cmdbuf.part" "$S/packed/cmdbuf.tgz"
+        ;;
+    default-train) # the README's main job, end to end (the step's seconds are its time)
+        step default-train $CLI train $MAIN_RUN --out "$S/runs/default-train" --no-progress
+        pack default-train "$S/runs/default-train"
         ;;
     ablation)
         ablate ablation "repr_coef=1,0;repr_target_sample=1,0;repr_min_std=1e-5,0.1"
