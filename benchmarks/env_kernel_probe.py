@@ -15,8 +15,14 @@ the optimised HLO (``benchmarks.train_profile.count_kernels``). A third shape ti
 ``env.hold_action`` alone at one env (random commands and k, no reward, observation or
 reset), the part the Pallas kernel replaces.
 
+``--task`` names task presets (``jaxogn.config.TASK_PRESETS``), each probed in turn. A
+task that draws a vehicle per episode (``randomised``) gives ``hold_action`` one drawn
+vehicle as a traced argument, as the env step does, so that its parameters reach the
+Pallas kernel as per-lane inputs rather than baked constants.
+
     python -m benchmarks.env_kernel_probe --steps 500 --out env_kernel_probe.json
     python -m benchmarks.env_kernel_probe --steps 5 --repeats 1   # CPU smoke run
+    python -m benchmarks.env_kernel_probe --variants pallas --task paper,randomised
     JAX_PLATFORMS=cpu python -m benchmarks.env_kernel_probe --target h100   # counts only
 
 ``--target h100`` compiles each point for an H100 that is not here
@@ -37,8 +43,10 @@ from benchmarks import gpu_target
 from benchmarks.common import compile_aot, machine_info, markdown_table, time_calls, write_json
 from benchmarks.train_profile import count_kernels
 from jaxogn import env
+from jaxogn.config import TASK_PRESETS, task_preset
 from jaxogn.env import EnvParams
 from jaxogn.envs import wrappers
+from jaxogn.task.params import make_task
 
 VARIANTS = {
     "default": {},
@@ -46,6 +54,7 @@ VARIANTS = {
     "pallas": {"rollout": "pallas"},
 }
 COLUMNS = (
+    ("task", "task", "s"),
     ("shape", "shape", "s"),
     ("variant", "variant", "s"),
     ("compile_s", "compile s", ".1f"),
@@ -88,41 +97,49 @@ def initial_state(params: EnvParams, batch: tuple[int, ...]):
 
 
 def hold_action_fn(params: EnvParams, steps: int):
-    """``(key, sim) -> sim``: ``steps`` calls of ``env.hold_action`` for one env with
-    uniform random actions (scaled to PID commands) and k in [k_min, k_max]."""
+    """``(key, sim, vehicle) -> sim``: ``steps`` calls of ``env.hold_action`` for one env
+    with uniform random actions (scaled to PID commands) and k in [k_min, k_max];
+    ``vehicle`` (a traced ``VehicleParams``, or None for ``params.vehicle``) flies."""
 
-    def one(sim, key):
-        k_act, k_per = jax.random.split(key)
-        action = jax.random.uniform(k_act, (4,), minval=-1.0, maxval=1.0)
-        command = action * jnp.asarray(params.task.action_scale)
-        return env.hold_action(params, sim, command, env.draw_periods(k_per, params)), None
+    def rollout(key, sim, vehicle):
+        p = params if vehicle is None else params.replace(vehicle=vehicle)
 
-    def rollout(key, sim):
+        def one(sim, key):
+            k_act, k_per = jax.random.split(key)
+            action = jax.random.uniform(k_act, (4,), minval=-1.0, maxval=1.0)
+            command = action * jnp.asarray(p.task.action_scale)
+            return env.hold_action(p, sim, command, env.draw_periods(k_per, p)), None
+
         return jax.lax.scan(one, sim, jax.random.split(key, steps))[0]
 
     return rollout
 
 
-def measure(shape: str, batch, variant: str, steps: int, repeats: int, mesh=None) -> dict:
-    """One probe point (``batch`` None: ``env.hold_action`` alone at one env): compile and
-    run times, per-agent-step time and kernel counts; for ``mesh`` (a compile-only GPU,
-    ``gpu_target``) the compile and the counts alone (times NaN)."""
-    params = EnvParams(**VARIANTS[variant])
+def measure(
+    shape: str, batch, variant: str, steps: int, repeats: int, mesh=None, task: str = "paper"
+) -> dict:
+    """One probe point of task preset ``task`` (``batch`` None: ``env.hold_action`` alone
+    at one env): compile and run times, per-agent-step time and kernel counts; for
+    ``mesh`` (a compile-only GPU, ``gpu_target``) the compile and the counts alone
+    (times NaN)."""
+    params = EnvParams(task=make_task(task_preset(task)), **VARIANTS[variant])
     key = jax.random.PRNGKey(1)
-    if batch is None:
-        fn, state = hold_action_fn(params, steps), env.initial_sim(params)
+    if batch is None:  # the episode's vehicle, drawn by a reset (None: the nominal one)
+        vehicle = initial_state(params, ()).env.variant.vehicle
+        fn, args = hold_action_fn(params, steps), (env.initial_sim(params), vehicle)
     else:
-        fn, state = rollout_fn(params, batch, steps), initial_state(params, batch)
+        fn, args = rollout_fn(params, batch, steps), (initial_state(params, batch),)
     if mesh is None:
-        compiled, compile_s = compile_aot(jax.jit(fn), key, state)
-        timing, _ = time_calls(compiled, key, state, repeats=repeats)
+        compiled, compile_s = compile_aot(jax.jit(fn), key, *args)
+        timing, _ = time_calls(compiled, key, *args, repeats=repeats)
         times = list(timing.times_s)
     else:
         start = time.perf_counter()
-        compiled = gpu_target.compile_for(mesh, fn, key, state)
+        compiled = gpu_target.compile_for(mesh, fn, key, *args)
         compile_s, times = time.perf_counter() - start, [float("nan")]
     kernels = count_kernels(compiled.as_text())
     return {
+        "task": task,
         "shape": shape,
         "batch": None if batch is None else list(batch),
         "variant": variant,
@@ -137,11 +154,12 @@ def measure(shape: str, batch, variant: str, steps: int, repeats: int, mesh=None
     }
 
 
-def _points(shape: str, batch, variants: list[str], args, mesh) -> list[dict]:
-    """The probe points of one shape, each variant's speedup against ``default``."""
+def _points(shape: str, batch, variants: list[str], args, mesh, task: str) -> list[dict]:
+    """The probe points of one task and shape, each variant's speedup against
+    ``default``."""
     rows, base = [], None
     for variant in variants:
-        row = measure(shape, batch, variant, args.steps, args.repeats, mesh)
+        row = measure(shape, batch, variant, args.steps, args.repeats, mesh, task)
         base = row["median_s"] if variant == "default" else base
         if base is not None:
             row["speedup"] = base / row["median_s"]
@@ -157,6 +175,9 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=5, help="seeds of the training shape")
     p.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated variants")
     p.add_argument(
+        "--task", default="paper", help=f"comma-separated task presets ({', '.join(TASK_PRESETS)})"
+    )
+    p.add_argument(
         "--target",
         default=None,
         choices=gpu_target.targets(),
@@ -166,9 +187,12 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="write the results as JSON to this path")
     args = p.parse_args(argv)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    tasks = [t.strip() for t in args.task.split(",") if t.strip()]
     unknown = set(variants) - set(VARIANTS)
     if unknown or args.steps < 1 or args.repeats < 1 or args.seeds < 1:
         p.error(f"need known variants ({', '.join(VARIANTS)}) and positive sizes")
+    if not tasks or set(tasks) - set(TASK_PRESETS):
+        p.error(f"--task {args.task!r}: the task presets are {', '.join(TASK_PRESETS)}")
     shapes = {
         f"{args.seeds} seeds x 1 env": (args.seeds, 1),
         "1 env": (),
@@ -178,8 +202,9 @@ def main(argv=None) -> int:
     with gpu_target.traced_for_gpu() if mesh else contextlib.nullcontext():
         rows = [
             row
+            for task in tasks
             for shape, batch in shapes.items()
-            for row in _points(shape, batch, variants, args, mesh)
+            for row in _points(shape, batch, variants, args, mesh, task)
         ]
     notes = [
         "us / agent step: median call time / --steps (one agent step = k_max = 7 control "

@@ -15,7 +15,8 @@
 # Steps (STEPS overrides, comma-separated; DEFAULT_STEPS below is what is left):
 # pallas-check (tests/test_pallas_kernel.py on this GPU: the Triton-compiled kernel
 # against the lax executor, which the CPU checks only in interpret mode); probe
-# (the fused chunk's time, the env at 1 env, seeds 5/10); cmdbuf (the chunk with XLA
+# (the fused chunk's time, the env at 1 env, seeds 5/10); env-tasks (the env step and
+# hold_action alone on the Pallas executor per task: paper, wind, randomised); cmdbuf (the chunk with XLA
 # command buffers on); default-train (the README's main job, timed); kernels (the update's
 # kernel count and time per method, the fused loop sampling before the store too;
 # PATCH=FILE[@VARIANTS],... also on this tree with each FILE applied: update and fused
@@ -69,16 +70,14 @@ else
     # 80 runs cost 2.6 ms per iteration on an H100 (4.4x 5 seeds): 90 K steps, not 450 K
     ABLATION_RUN="--steps 90000 --eval-chunks 5,10"
 fi
-# what is left (2026-12-22, second lease of the day): the Pallas kernel's packed inputs
-# checked on this GPU (pallas-check) before anything runs on it; issue #33's numbers at
-# 183 kernels per iteration (probe: the chunk, the env at 1 env, 10 seeds against 5;
-# default-train: the README's main job end to end; variant-bench: the variants' cost on
-# the Pallas executor), then the grid's missing configurations (GRID_SEEDS=5 keeps the
-# checked-in grid's seeds); the DQN family's records came from the CPU, but DQN's GPU
-# time is still wanted
-DEFAULT_STEPS=pallas-check,probe,default-train,variant-bench,sac,sac-amelpredsto,td3-spr
-DEFAULT_STEPS+=,td3-ni,sac-amelpreddet,sac-spr,td3-tc,sac-tc,dqn,ablation-b128,robustness
-DEFAULT_STEPS+=,variants,other-envs
+# what is left (2026-12-22, after the second lease of the day, which ran pallas-check,
+# probe, default-train, variant-bench and sac): why the randomised task costs ~2x the
+# paper task on the Pallas executor (env-tasks: hold_action alone with a traced vehicle,
+# against the nominal one), then the grid's missing configurations (GRID_SEEDS=5 keeps
+# the checked-in grid's seeds); the DQN family's records came from the CPU, but DQN's
+# GPU time is still wanted
+DEFAULT_STEPS=env-tasks,sac-amelpredsto,td3-spr,td3-ni,sac-amelpreddet,sac-spr,td3-tc
+DEFAULT_STEPS+=,sac-tc,dqn,ablation-b128,robustness,variants,other-envs
 
 log() { echo "$(date +%T) $*" >>"$S/stages.log"; }
 step() { # step NAME CMD...: run CMD with its output in logs/NAME.log, timed
@@ -174,6 +173,12 @@ for s in $(echo "${STEPS:-$DEFAULT_STEPS}" | tr , ' '); do
             --seeds "$PSEEDS" --iterations "$ITERS" --out "$S/json/seeds.json"
         tar czf "$S/packed/.probe.part" -C "$S" json logs stages.log
         mv "$S/packed/.probe.part" "$S/packed/probe.tgz"
+        ;;
+    env-tasks) # the env step and hold_action alone per task, Pallas executor
+        step env-tasks python -m benchmarks.env_kernel_probe --variants pallas --steps 500 \
+            --seeds 5 --task paper,wind,randomised --out "$S/json/env_tasks.json"
+        tar czf "$S/packed/.env-tasks.part" -C "$S" json/env_tasks.json logs/env-tasks.log
+        mv "$S/packed/.env-tasks.part" "$S/packed/env-tasks.tgz"
         ;;
     cmdbuf) # XLA command buffers on, against profile_default (probe)
         XLA_FLAGS="$CMDBUF" step profile_cmdbuf profile profile_cmdbuf chunk

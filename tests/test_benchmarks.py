@@ -13,6 +13,7 @@ import pytest
 
 from benchmarks import __main__ as suite
 from benchmarks import (
+    env_kernel_probe,
     env_throughput,
     other_envs,
     other_envs_figure,
@@ -255,6 +256,24 @@ def test_bad_env_rollout_exits_2_with_a_reason(argv, reason, capsys):
     with pytest.raises(SystemExit) as exc:
         env_throughput.main(argv)
     assert exc.value.code == 2 and reason in capsys.readouterr().err
+
+
+def test_bad_probe_task_exits_2_with_the_presets(capsys):
+    with pytest.raises(SystemExit) as exc:
+        env_kernel_probe.main(["--task", "paper,windy"])
+    assert exc.value.code == 2 and "the task presets are paper, wind" in capsys.readouterr().err
+
+
+def test_probe_hold_action_flies_the_vehicle_it_is_given():
+    """The ``hold_action`` loop takes the vehicle as an argument: under the same commands
+    a vehicle of twice the mass ends lower than the nominal one (the controller's thrust
+    around hover holds about half its weight)."""
+    params = env_kernel_probe.EnvParams()
+    fn = jax.jit(env_kernel_probe.hold_action_fn(params, 3))
+    sim, key = env_kernel_probe.env.initial_sim(params), jax.random.PRNGKey(0)
+    nominal = fn(key, sim, params.vehicle)
+    heavy = fn(key, sim, params.vehicle.replace(mass=2 * params.vehicle.mass))
+    assert float(heavy.body.pos[2]) < float(nominal.body.pos[2]) - 1e-3
 
 
 def test_env_time_prediction_uses_marginal_cost():
