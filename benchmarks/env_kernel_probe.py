@@ -17,8 +17,8 @@ reset), the part the Pallas kernel replaces.
 
 ``--task`` names task presets (``jaxogn.config.TASK_PRESETS``), each probed in turn. A
 task that draws a vehicle per episode (``randomised``) gives ``hold_action`` one drawn
-vehicle as a traced argument, as the env step does, so that its parameters reach the
-Pallas kernel as per-lane inputs rather than baked constants.
+vehicle (``VehicleDraw``) as a traced argument, as the env step does, so that the drawn
+parameters reach the Pallas kernel as per-lane inputs rather than baked constants.
 
     python -m benchmarks.env_kernel_probe --steps 500 --out env_kernel_probe.json
     python -m benchmarks.env_kernel_probe --steps 5 --repeats 1   # CPU smoke run
@@ -46,6 +46,7 @@ from jaxogn import env
 from jaxogn.config import TASK_PRESETS, task_preset
 from jaxogn.env import EnvParams
 from jaxogn.envs import wrappers
+from jaxogn.task import variants
 from jaxogn.task.params import make_task
 
 VARIANTS = {
@@ -97,12 +98,12 @@ def initial_state(params: EnvParams, batch: tuple[int, ...]):
 
 
 def hold_action_fn(params: EnvParams, steps: int):
-    """``(key, sim, vehicle) -> sim``: ``steps`` calls of ``env.hold_action`` for one env
+    """``(key, sim, draw) -> sim``: ``steps`` calls of ``env.hold_action`` for one env
     with uniform random actions (scaled to PID commands) and k in [k_min, k_max];
-    ``vehicle`` (a traced ``VehicleParams``, or None for ``params.vehicle``) flies."""
+    ``draw`` (a traced ``VehicleDraw``, or None for ``params.vehicle``) flies."""
 
-    def rollout(key, sim, vehicle):
-        p = params if vehicle is None else params.replace(vehicle=vehicle)
+    def rollout(key, sim, draw):
+        p = env.episode_params(params, variants.VariantState(vehicle=draw))
 
         def one(sim, key):
             k_act, k_per = jax.random.split(key)

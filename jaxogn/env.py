@@ -288,7 +288,9 @@ def initial_sim(params: EnvParams) -> SimState:
 
 def episode_params(params: EnvParams, variant: variants.VariantState) -> EnvParams:
     """``params`` with the episode's randomised vehicle, if any."""
-    return params if variant.vehicle is None else params.replace(vehicle=variant.vehicle)
+    if variant.vehicle is None:
+        return params
+    return params.replace(vehicle=variant.vehicle.applied_to(params.vehicle))
 
 
 def observation(params: EnvParams, state: EnvState, key=None) -> jnp.ndarray:

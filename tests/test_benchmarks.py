@@ -8,6 +8,7 @@ import json
 import math
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -24,6 +25,7 @@ from benchmarks import (
 from benchmarks.common import Budget
 from benchmarks.env_throughput import add_paper_ratio, predict_seconds
 from jaxogn.export import numpy_policy
+from jaxogn.task.variants import VehicleDraw
 
 STAGE_FILES = ("env.json", "train.json", "eval.json", "latency.json", "peers.json")
 MACHINE_KEYS = {"device", "platform", "jax", "commit", "cpu", "date_utc"}
@@ -271,8 +273,10 @@ def test_probe_hold_action_flies_the_vehicle_it_is_given():
     params = env_kernel_probe.EnvParams()
     fn = jax.jit(env_kernel_probe.hold_action_fn(params, 3))
     sim, key = env_kernel_probe.env.initial_sim(params), jax.random.PRNGKey(0)
-    nominal = fn(key, sim, params.vehicle)
-    heavy = fn(key, sim, params.vehicle.replace(mass=2 * params.vehicle.mass))
+    v = params.vehicle
+    draw = VehicleDraw(jnp.float32(v.mass), jnp.float32(v.thrust_max), v.motor_tau, v.drag)
+    nominal = fn(key, sim, draw)
+    heavy = fn(key, sim, draw.replace(mass=2 * draw.mass))
     assert float(heavy.body.pos[2]) < float(nominal.body.pos[2]) - 1e-3
 
 

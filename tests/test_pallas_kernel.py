@@ -108,7 +108,8 @@ def variant_cases(build, seed: int):
     wind = jax.random.uniform(keys[-2], (NUM_ENVS, 3), minval=-2.0, maxval=2.0)
     previous = random_commands(PARAMS, keys[-1], NUM_ENVS)
     assert int(jnp.max(drawn.latency)) > 0
-    return sims, commands, periods, wind, drawn.vehicle, drawn.latency, previous
+    vehicles = jax.vmap(lambda d: d.applied_to(PARAMS.vehicle))(drawn.vehicle)  # every leaf
+    return sims, commands, periods, wind, vehicles, drawn.latency, previous
 
 
 def assert_same_sim(got, want):

@@ -43,7 +43,9 @@ defaults. The variant fields:
 
 Wind and randomisation change the physics: the episode's wind, randomised vehicle and
 latency reach both executors of ``jaxogn.sim.physics`` (the Pallas kernel takes them
-as per-lane inputs). Moving targets and obstacles act outside the physics.
+as per-lane inputs). The state holds only what is drawn (``VehicleDraw``: mass, thrust,
+motor lag, drag); the vehicle's other parameters stay constants of the program.
+Moving targets and obstacles act outside the physics.
 """
 
 from __future__ import annotations
@@ -203,6 +205,27 @@ VARIANT_FIELDS = {
 
 
 @struct.dataclass
+class VehicleDraw:
+    """An episode's randomised vehicle parameters; the rest stay the nominal
+    ``VehicleParams``' (constants of the program, not state).
+
+    Attributes:
+        mass: kg.  thrust_max: N.  motor_tau: s.  drag: N/(m/s), (3,).
+    """
+
+    mass: jnp.ndarray
+    thrust_max: jnp.ndarray
+    motor_tau: jnp.ndarray
+    drag: jnp.ndarray
+
+    def applied_to(self, nominal: VehicleParams) -> VehicleParams:
+        """``nominal`` with these draws."""
+        return nominal.replace(
+            mass=self.mass, thrust_max=self.thrust_max, motor_tau=self.motor_tau, drag=self.drag
+        )
+
+
+@struct.dataclass
 class VariantState:
     """Per-episode draws of the variants that are on (``None`` fields otherwise).
 
@@ -210,7 +233,7 @@ class VariantState:
         wind: constant wind, world frame, m/s, (3,).  gust: current gust, m/s, (3,).
         target_velocity: world target velocity, m/s, (3,) (z = 0).
         obstacles: cylinders as rows (x, y, radius), m, (count, 3).
-        vehicle: the episode's randomised ``VehicleParams``.
+        vehicle: the episode's randomised vehicle parameters (``VehicleDraw``).
         noise_std: observation noise std.  latency: int32 control periods.
         command: the last PID command (4,) (held during the latency).
     """
@@ -219,7 +242,7 @@ class VariantState:
     gust: jnp.ndarray | None = None
     target_velocity: jnp.ndarray | None = None
     obstacles: jnp.ndarray | None = None
-    vehicle: VehicleParams | None = None
+    vehicle: VehicleDraw | None = None
     noise_std: jnp.ndarray | None = None
     latency: jnp.ndarray | None = None
     command: jnp.ndarray | None = None
@@ -257,7 +280,7 @@ def draw_variants(key, task, vehicle: VehicleParams, start, target) -> VariantSt
     if task.randomisation is not None:
         r = task.randomisation
         k = jax.random.split(keys[3], 6)
-        out["vehicle"] = vehicle.replace(
+        out["vehicle"] = VehicleDraw(
             mass=vehicle.mass * _uniform(k[0], r.mass),
             thrust_max=vehicle.thrust_max * _uniform(k[1], r.thrust),
             motor_tau=vehicle.motor_tau * _uniform(k[2], r.motor_tau),
