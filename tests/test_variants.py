@@ -275,6 +275,7 @@ def test_randomised_params_stay_in_range_and_differ_per_env():
         jax.random.split(jax.random.key(0), n), params
     )
     v = states.variant.vehicle
+    assert len(jax.tree.leaves(v)) == 4  # the state holds the draws, not the whole vehicle
     for name, (lo, hi) in (
         ("mass", (0.9, 1.1)),
         ("thrust_max", (0.9, 1.1)),
