@@ -46,8 +46,8 @@ from jaxogn import env
 from jaxogn.config import TASK_PRESETS, task_preset
 from jaxogn.env import EnvParams
 from jaxogn.envs import wrappers
-from jaxogn.task import variants
 from jaxogn.task.params import make_task
+from jaxogn.task.variants import VariantState
 
 VARIANTS = {
     "default": {},
@@ -103,7 +103,7 @@ def hold_action_fn(params: EnvParams, steps: int):
     ``draw`` (a traced ``VehicleDraw``, or None for ``params.vehicle``) flies."""
 
     def rollout(key, sim, draw):
-        p = env.episode_params(params, variants.VariantState(vehicle=draw))
+        p = env.episode_params(params, VariantState(vehicle=draw))
 
         def one(sim, key):
             k_act, k_per = jax.random.split(key)
